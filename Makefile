@@ -1,0 +1,35 @@
+# The two commands a user types: `make demo` and `make test`. Both create .venv if needed.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-stamp
+TRACES := traces
+
+.PHONY: demo test lint traces bench figures clean install
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "cachesim needs Python >= 3.11; set PYTHON=python3.11")'
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV) || { $(PYTHON) -m pip install --quiet --user virtualenv && $(PYTHON) -m virtualenv $(VENV); }
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/cachesim info $(TRACES)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check cachesim analysis tests
+
+traces: $(STAMP)
+	$(PY) -m cachesim.synth.bundle $(TRACES)
+
+bench: $(STAMP)
+	$(PY) -m cachesim.bench
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,35 @@
+"""cachesim: replay recorded embodied-agent episodes through plan caches and LLM delay models.
+
+The trace layer is importable at no cost beyond numpy, polars and mcap; nothing here imports
+matplotlib or :mod:`analysis`.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from cachesim.errors import CachesimError, ConfigError, TraceError, UnsupportedVersionError
+from cachesim.trace import (
+    Agent,
+    Episode,
+    EpisodeInfo,
+    FieldSpec,
+    TraceWriter,
+    read_episode,
+    read_episodes,
+)
+
+__all__ = [
+    "Agent",
+    "CachesimError",
+    "ConfigError",
+    "Episode",
+    "EpisodeInfo",
+    "FieldSpec",
+    "TraceError",
+    "TraceWriter",
+    "UnsupportedVersionError",
+    "__version__",
+    "read_episode",
+    "read_episodes",
+]

@@ -1,0 +1,41 @@
+"""The ``cachesim`` command line: a thin dispatcher over :mod:`cachesim.commands`."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from cachesim import __version__
+from cachesim.commands import COMMANDS
+from cachesim.errors import CachesimError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cachesim",
+        description="Trace-driven simulator for plan caching in LLM-driven embodied agents.",
+    )
+    parser.add_argument("--version", action="version", version=f"cachesim {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMANDS:
+        importlib.import_module(f"cachesim.commands.{name}").register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CachesimError as exc:
+        print(f"cachesim {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,29 @@
+"""One error family for cachesim; every message names the file, the record and the rule."""
+
+from __future__ import annotations
+
+
+class CachesimError(Exception):
+    """Base of every error cachesim raises on bad input or bad configuration."""
+
+
+class TraceError(CachesimError):
+    """A trace file is unreadable or breaks the format.
+
+    ``path`` is the file, ``record`` where in it (``header``, ``chunk at byte 120``,
+    ``/decisions/alice #12``), ``message`` what is wrong.
+    """
+
+    def __init__(self, path: str, record: str, message: str) -> None:
+        self.path = str(path)
+        self.record = record
+        self.message = message
+        super().__init__(f"{self.path}: {record}: {message}" if record else f"{self.path}: {message}")
+
+
+class UnsupportedVersionError(TraceError):
+    """The trace declares a format major version this cachesim cannot read."""
+
+
+class ConfigError(CachesimError):
+    """A configuration value (strategy, policy, delay model, knob) is invalid."""

@@ -1,0 +1,193 @@
+"""The in-memory episode: what one recorded run of a multi-agent embodied task holds.
+
+An :class:`Episode` is the unit everything above the trace layer consumes. It keeps the
+episode record (:class:`EpisodeInfo`) as typed fields and the three message streams as polars
+frames, one row per decision, per LLM call and per environment event. Plan types and agents are
+also integer-encoded (``plan_type_id`` indexes ``info.plan_types``, ``agent_idx`` indexes
+``info.agents``) so that the replay engine can work on numpy arrays without string compares.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import polars as pl
+
+OUTCOMES: tuple[str, ...] = ("completed", "canceled", "failed")
+"""How a plan can end. ``canceled``: replaced or interrupted (for example by an environment
+event); ``failed``: the environment refused or the plan did not reach its goal."""
+
+FIELD_TYPES: tuple[str, ...] = ("int", "bool")
+
+META_PREFIX = "meta."
+"""Metadata fields appear in :attr:`Episode.decisions` as columns ``meta.<field name>``."""
+
+
+@dataclass(frozen=True)
+class Agent:
+    """One agent of the episode: its id (used in channel topics) and its role."""
+
+    id: str
+    role: str
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """One task-state metadata field recorded at every decision.
+
+    ``size_bytes`` is what the field costs in a cache entry's range (the paper's footprint
+    ``N x (4 + sum of field sizes)``); an int field stores a min and a max.
+    """
+
+    name: str
+    type: str = "int"
+    size_bytes: int = 2
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if self.type not in FIELD_TYPES:
+            raise ValueError(f"field {self.name!r}: type must be one of {FIELD_TYPES}; got {self.type!r}")
+        if self.size_bytes < 0:
+            raise ValueError(f"field {self.name!r}: size_bytes must be >= 0; got {self.size_bytes!r}")
+
+
+@dataclass(frozen=True)
+class EpisodeInfo:
+    """The episode record: who, what task, which planner, how it ended, where it came from."""
+
+    benchmark: str
+    episode_id: str
+    planner_model: str
+    agents: tuple[Agent, ...]
+    step_budget: int
+    seconds_per_step: float
+    plan_types: tuple[str, ...]
+    metadata_fields: tuple[FieldSpec, ...]
+    success: bool
+    subgoals_done: int
+    subgoals_total: int
+    provenance: dict[str, Any] = field(default_factory=dict)
+    format_version: str = "1.0"
+    totals: dict[str, int] = field(default_factory=dict)
+    """Counts the writer saw (decisions, llm_calls, input_tokens, output_tokens, events), so
+    that ``cachesim info`` can report them from the summary without reading messages."""
+
+    @property
+    def agent_ids(self) -> tuple[str, ...]:
+        return tuple(a.id for a in self.agents)
+
+    @property
+    def field_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.metadata_fields)
+
+    @property
+    def subgoal_fraction(self) -> float:
+        return self.subgoals_done / self.subgoals_total if self.subgoals_total else 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format_version": self.format_version,
+            "benchmark": self.benchmark,
+            "episode_id": self.episode_id,
+            "planner_model": self.planner_model,
+            "agents": [{"id": a.id, "role": a.role} for a in self.agents],
+            "step_budget": self.step_budget,
+            "seconds_per_step": self.seconds_per_step,
+            "plan_types": list(self.plan_types),
+            "metadata_fields": [
+                {"name": f.name, "type": f.type, "size_bytes": f.size_bytes, "description": f.description}
+                for f in self.metadata_fields
+            ],
+            "success": self.success,
+            "subgoals_done": self.subgoals_done,
+            "subgoals_total": self.subgoals_total,
+            "provenance": self.provenance,
+            "totals": self.totals,
+        }
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> EpisodeInfo:
+        """Build from the decoded episode record; the caller has checked it against its schema."""
+        return cls(
+            format_version=d["format_version"],
+            benchmark=d["benchmark"],
+            episode_id=d["episode_id"],
+            planner_model=d["planner_model"],
+            agents=tuple(Agent(a["id"], a["role"]) for a in d["agents"]),
+            step_budget=int(d["step_budget"]),
+            seconds_per_step=float(d["seconds_per_step"]),
+            plan_types=tuple(d["plan_types"]),
+            metadata_fields=tuple(
+                FieldSpec(f["name"], f.get("type", "int"), int(f.get("size_bytes", 2)), f.get("description", ""))
+                for f in d["metadata_fields"]
+            ),
+            success=bool(d["success"]),
+            subgoals_done=int(d["subgoals_done"]),
+            subgoals_total=int(d["subgoals_total"]),
+            provenance=dict(d.get("provenance", {})),
+            totals={k: int(v) for k, v in d.get("totals", {}).items()},
+        )
+
+
+DECISION_COLUMNS: tuple[str, ...] = (
+    "agent", "agent_idx", "index", "step", "end_step", "plan", "plan_type", "plan_type_id",
+    "outcome", "subgoals_completed", "available",
+)
+LLM_CALL_COLUMNS: tuple[str, ...] = (
+    "agent", "agent_idx", "step", "latency_s", "input_tokens", "output_tokens", "model",
+    "plan", "plan_type", "plan_type_id", "decision",
+)
+EVENT_COLUMNS: tuple[str, ...] = ("step", "kind", "agent", "agent_idx", "plan_type", "detail")
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode: its record and its decisions, LLM calls and environment events.
+
+    ``decisions`` has one row per high-level planning decision, sorted by ``(agent_idx, step,
+    index)``, with columns :data:`DECISION_COLUMNS` followed by ``meta.<field>`` for every
+    metadata field in ``info.metadata_fields`` order. ``index`` is the decision's position in
+    its agent's sequence (0, 1, ...). ``available`` is a list of plan types or null.
+
+    ``llm_calls`` has one row per LLM call, sorted by ``(agent_idx, step)``, with columns
+    :data:`LLM_CALL_COLUMNS`; ``decision`` is the ``index`` of the agent's decision the call
+    produced, or null (for example a call whose answer was not executed).
+
+    ``events`` has one row per environment event, sorted by ``step``, with columns
+    :data:`EVENT_COLUMNS`; ``agent`` and ``plan_type`` are null when the event is not aimed at
+    one agent or one plan type.
+    """
+
+    info: EpisodeInfo
+    decisions: pl.DataFrame
+    llm_calls: pl.DataFrame
+    events: pl.DataFrame
+    path: str | None = None
+
+    @property
+    def n_decisions(self) -> int:
+        return self.decisions.height
+
+    def metadata_array(self) -> np.ndarray:
+        """Metadata of every decision as an ``int64`` array ``[n_decisions, n_fields]``
+        (booleans as 0/1), columns in ``info.metadata_fields`` order."""
+        names = [META_PREFIX + f.name for f in self.info.metadata_fields]
+        if not names:
+            return np.zeros((self.decisions.height, 0), dtype=np.int64)
+        return (
+            self.decisions.select([pl.col(n).cast(pl.Int64) for n in names])
+            .to_numpy()
+            .astype(np.int64, copy=False)
+            .reshape(self.decisions.height, len(names))
+        )
+
+    def agent_decisions(self, agent: str | int) -> pl.DataFrame:
+        """The decisions of one agent (by id or index), in order."""
+        idx = agent if isinstance(agent, int) else self.info.agent_ids.index(agent)
+        return self.decisions.filter(pl.col("agent_idx") == idx)
+
+    def plan_type_sequence(self, agent: str | int) -> list[str]:
+        """The plan types one agent executed, in order."""
+        return self.agent_decisions(agent)["plan_type"].to_list()

@@ -1,0 +1,375 @@
+"""A strict, fast walker over the MCAP records cachesim needs, with byte-exact error positions.
+
+The ``mcap`` package writes our files; reading goes through this module instead, for two
+reasons: it gathers every channel's message payloads in one pass without building a Python
+object per message (the reader then decodes them in one batch per channel), and every way a
+file can be cut or damaged becomes a :class:`~cachesim.errors.TraceError` that names the byte
+offset and the record, never a traceback from deep inside a library.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass, field
+
+import zstandard
+
+from cachesim.errors import TraceError
+
+MAGIC = b"\x89MCAP0\r\n"
+
+OP_HEADER = 0x01
+OP_FOOTER = 0x02
+OP_SCHEMA = 0x03
+OP_CHANNEL = 0x04
+OP_MESSAGE = 0x05
+OP_CHUNK = 0x06
+OP_METADATA = 0x0C
+OP_METADATA_INDEX = 0x0D
+OP_STATISTICS = 0x0B
+OP_DATA_END = 0x0F
+
+_U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")
+_CHUNK = struct.Struct("<QQQI")
+_FOOTER_LEN = 1 + 8 + 8 + 8 + 4
+
+
+@dataclass
+class ChannelInfo:
+    id: int
+    schema_id: int
+    topic: str
+    message_encoding: str
+
+
+@dataclass
+class SchemaInfo:
+    id: int
+    name: str
+    encoding: str
+    data: bytes
+
+
+@dataclass
+class Contents:
+    """What one pass over a file collected: schemas, channels, metadata and, per channel,
+    the messages' sequence numbers, log times and payloads."""
+
+    profile: str = ""
+    schemas: dict[int, SchemaInfo] = field(default_factory=dict)
+    channels: dict[int, ChannelInfo] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    sequences: dict[int, list[int]] = field(default_factory=dict)
+    log_times: dict[int, list[int]] = field(default_factory=dict)
+    payloads: dict[int, list[bytes]] = field(default_factory=dict)
+
+    def topic_channels(self) -> dict[str, int]:
+        return {c.topic: c.id for c in self.channels.values()}
+
+
+@dataclass
+class Summary:
+    """The summary section: what ``cachesim info`` shows without reading any message."""
+
+    profile: str
+    schemas: dict[int, SchemaInfo]
+    channels: dict[int, ChannelInfo]
+    message_count: int
+    channel_message_counts: dict[int, int]
+    message_start_time: int
+    message_end_time: int
+    chunk_count: int
+    metadata: dict[str, dict[str, str]]
+
+
+class _Cursor:
+    __slots__ = ("buf", "pos", "end", "path", "base", "where")
+
+    def __init__(self, buf: bytes | memoryview, path: str, base: int = 0, where: str = "") -> None:
+        self.buf = buf
+        self.pos = 0
+        self.end = len(buf)
+        self.path = path
+        self.base = base
+        self.where = where
+
+    def fail(self, what: str, at: int | None = None) -> TraceError:
+        offset = self.base + (self.pos if at is None else at)
+        record = f"{self.where}byte {offset}" if self.where else f"byte {offset}"
+        return TraceError(self.path, record, what)
+
+    def need(self, n: int, what: str) -> None:
+        if self.pos + n > self.end:
+            raise self.fail(f"file is truncated: {what} needs {n} bytes, {self.end - self.pos} left")
+
+    def u16(self, what: str) -> int:
+        self.need(2, what)
+        (v,) = _U16.unpack_from(self.buf, self.pos)
+        self.pos += 2
+        return v
+
+    def u32(self, what: str) -> int:
+        self.need(4, what)
+        (v,) = _U32.unpack_from(self.buf, self.pos)
+        self.pos += 4
+        return v
+
+    def u64(self, what: str) -> int:
+        self.need(8, what)
+        (v,) = _U64.unpack_from(self.buf, self.pos)
+        self.pos += 8
+        return v
+
+    def raw(self, n: int, what: str) -> bytes:
+        self.need(n, what)
+        v = bytes(self.buf[self.pos:self.pos + n])
+        self.pos += n
+        return v
+
+    def string(self, what: str) -> str:
+        n = self.u32(what)
+        data = self.raw(n, what)
+        try:
+            return data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise self.fail(f"{what} is not valid UTF-8") from exc
+
+    def str_map(self, what: str) -> dict[str, str]:
+        n = self.u32(what)
+        self.need(n, what)
+        sub = _Cursor(self.buf[self.pos:self.pos + n], self.path, self.base + self.pos, self.where)
+        self.pos += n
+        out: dict[str, str] = {}
+        while sub.pos < sub.end:
+            k = sub.string(what + " key")
+            out[k] = sub.string(what + " value")
+        return out
+
+
+def _parse_schema(c: _Cursor) -> SchemaInfo:
+    sid = c.u16("schema id")
+    name = c.string("schema name")
+    enc = c.string("schema encoding")
+    n = c.u32("schema data")
+    return SchemaInfo(sid, name, enc, c.raw(n, "schema data"))
+
+
+def _parse_channel(c: _Cursor) -> ChannelInfo:
+    cid = c.u16("channel id")
+    sid = c.u16("channel schema id")
+    topic = c.string("channel topic")
+    enc = c.string("channel message encoding")
+    c.str_map("channel metadata")
+    return ChannelInfo(cid, sid, topic, enc)
+
+
+def _walk(c: _Cursor, out: Contents, *, top: bool, dctx: zstandard.ZstdDecompressor) -> bool:
+    """Walk records until the end of ``c`` (a chunk) or the footer (top level); returns
+    whether the footer was reached."""
+    buf = c.buf
+    msg = _MSG
+    rec = _REC
+    payloads, sequences, log_times = out.payloads, out.sequences, out.log_times
+    while c.pos < c.end:
+        start = c.pos
+        if c.pos + 9 > c.end:
+            raise c.fail("file is truncated inside a record header")
+        op, length = rec.unpack_from(buf, c.pos)
+        body = c.pos + 9
+        if body + length > c.end:
+            raise c.fail(f"file is truncated: record opcode 0x{op:02x} declares {length} bytes, {c.end - body} left")
+        c.pos = body + length
+        if op == OP_MESSAGE:
+            if length < 22:
+                raise c.fail(f"message record too short ({length} bytes)", start)
+            cid, seq, log_time, _ = msg.unpack_from(buf, body)
+            try:
+                payloads[cid].append(bytes(buf[body + 22:body + length]))
+            except KeyError:
+                raise c.fail(f"message on channel id {cid}, which no channel record declares", start) from None
+            sequences[cid].append(seq)
+            log_times[cid].append(log_time)
+            continue
+        sub = _Cursor(buf[body:body + length], c.path, c.base + body, c.where)
+        if op == OP_CHANNEL:
+            ch = _parse_channel(sub)
+            if ch.schema_id and ch.schema_id not in out.schemas:
+                raise c.fail(f"channel {ch.topic!r} refers to schema id {ch.schema_id}, which is not declared", start)
+            out.channels[ch.id] = ch
+            payloads.setdefault(ch.id, [])
+            sequences.setdefault(ch.id, [])
+            log_times.setdefault(ch.id, [])
+        elif op == OP_SCHEMA:
+            sch = _parse_schema(sub)
+            out.schemas[sch.id] = sch
+        elif op == OP_CHUNK and top:
+            _walk_chunk(sub, out, dctx)
+        elif op == OP_METADATA:
+            name = sub.string("metadata name")
+            out.metadata[name] = sub.str_map("metadata map")
+        elif op == OP_HEADER and top:
+            out.profile = sub.string("header profile")
+        elif op == OP_FOOTER and top:
+            return True
+        elif op == OP_DATA_END and top:
+            # What follows is the summary section: indexes and repeats of what we have read.
+            return _expect_footer(c)
+    return False
+
+
+def _expect_footer(c: _Cursor) -> bool:
+    """Skip the summary section up to the footer, checking that the file is complete."""
+    buf = c.buf
+    while c.pos < c.end:
+        if c.pos + 9 > c.end:
+            raise c.fail("file is truncated inside the summary section")
+        op, length = _REC.unpack_from(buf, c.pos)
+        if c.pos + 9 + length > c.end:
+            raise c.fail(f"file is truncated: summary record opcode 0x{op:02x} declares {length} bytes")
+        c.pos += 9 + length
+        if op == OP_FOOTER:
+            return True
+    return False
+
+
+def _walk_chunk(c: _Cursor, out: Contents, dctx: zstandard.ZstdDecompressor) -> None:
+    chunk_at = c.base - 9
+    c.need(_CHUNK.size, "chunk header")
+    _, _, size, crc = _CHUNK.unpack_from(c.buf, 0)
+    c.pos = _CHUNK.size
+    compression = c.string("chunk compression")
+    n = c.u64("chunk records length")
+    c.need(n, "chunk records")
+    data = c.buf[c.pos:c.pos + n]
+    c.pos += n
+    where = f"chunk at byte {chunk_at}: "
+    if compression == "zstd":
+        try:
+            data = dctx.decompress(bytes(data), max_output_size=size)
+        except zstandard.ZstdError as exc:
+            raise TraceError(c.path, f"chunk at byte {chunk_at}", f"zstd data is corrupt ({exc})") from None
+    elif compression == "":
+        data = bytes(data)
+    else:
+        raise TraceError(c.path, f"chunk at byte {chunk_at}", f"unsupported chunk compression {compression!r} (cachesim reads zstd or none)")
+    if len(data) != size:
+        raise TraceError(c.path, f"chunk at byte {chunk_at}", f"decompressed to {len(data)} bytes, header says {size}")
+    if crc and zlib.crc32(data) != crc:
+        raise TraceError(c.path, f"chunk at byte {chunk_at}", "checksum mismatch: the chunk is corrupt")
+    _walk(_Cursor(data, c.path, 0, where), out, top=False, dctx=dctx)
+
+
+def read_contents(path: str, data: bytes | None = None) -> Contents:
+    """Read every record of an MCAP file; raises TraceError on any damage."""
+    if data is None:
+        try:
+            with open(path, "rb") as f:
+                data = f.read()
+        except OSError as exc:
+            raise TraceError(path, "", f"cannot read: {exc.strerror or exc}") from None
+    if len(data) == 0:
+        raise TraceError(path, "header", "file is empty")
+    if data[:8] != MAGIC:
+        raise TraceError(path, "header", "not an MCAP file (bad magic bytes)")
+    out = Contents()
+    c = _Cursor(memoryview(data), path)
+    c.pos = 8
+    if not _walk(c, out, top=True, dctx=zstandard.ZstdDecompressor()):
+        raise TraceError(path, "footer", "file is truncated: no footer record")
+    if data[-8:] != MAGIC or c.pos != len(data) - 8:
+        raise TraceError(path, "footer", "file is truncated or has trailing bytes after the footer")
+    return out
+
+
+def read_summary(path: str) -> Summary:
+    """Read the header, footer, summary section and metadata records, and no message."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, 2)
+            size = f.tell()
+            if size == 0:
+                raise TraceError(path, "header", "file is empty")
+            f.seek(0)
+            head = f.read(8 + 9 + 4)
+            if head[:8] != MAGIC:
+                raise TraceError(path, "header", "not an MCAP file (bad magic bytes)")
+            if size < 8 + _FOOTER_LEN + 8:
+                raise TraceError(path, "footer", "file is truncated: too short for a footer")
+            f.seek(size - 8 - _FOOTER_LEN)
+            tail = f.read(_FOOTER_LEN + 8)
+            if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
+                raise TraceError(path, "footer", "file is truncated or damaged: no footer at the end")
+            summary_start, _, _ = struct.unpack_from("<QQI", tail, 9)
+            if summary_start == 0 or summary_start > size - 8 - _FOOTER_LEN:
+                raise TraceError(path, "footer", "no summary section (was the file written by cachesim?)")
+            f.seek(summary_start)
+            section = f.read(size - 8 - _FOOTER_LEN - summary_start)
+            f.seek(8)
+            header = _Cursor(f.read(min(size, 4096)), path, 8)
+            profile = ""
+            if header.end >= 9 and header.buf[0] == OP_HEADER:
+                header.pos = 9
+                profile = header.string("header profile")
+            summary, metadata_at = _parse_summary(_Cursor(section, path, summary_start), path, profile)
+            for offset, length in metadata_at:
+                f.seek(offset)
+                blob = f.read(length)
+                mc = _Cursor(blob, path, offset)
+                if mc.end < 9 or blob[0] != OP_METADATA:
+                    raise TraceError(path, f"byte {offset}", "metadata index points at no metadata record")
+                mc.pos = 9
+                name = mc.string("metadata name")
+                summary.metadata[name] = mc.str_map("metadata map")
+            return summary
+    except OSError as exc:
+        raise TraceError(path, "", f"cannot read: {exc.strerror or exc}") from None
+
+
+def _parse_summary(c: _Cursor, path: str, profile: str) -> tuple[Summary, list[tuple[int, int]]]:
+    """The summary's records, and the (offset, length) of every metadata record it indexes."""
+    s = Summary(profile, {}, {}, 0, {}, 0, 0, 0, {})
+    metadata_at: list[tuple[int, int]] = []
+    stats_seen = False
+    while c.pos < c.end:
+        c.need(9, "summary record header")
+        op, length = _REC.unpack_from(c.buf, c.pos)
+        c.pos += 9
+        c.need(length, f"summary record opcode 0x{op:02x}")
+        sub = _Cursor(c.buf[c.pos:c.pos + length], path, c.base + c.pos)
+        c.pos += length
+        if op == OP_SCHEMA:
+            sch = _parse_schema(sub)
+            s.schemas[sch.id] = sch
+        elif op == OP_CHANNEL:
+            ch = _parse_channel(sub)
+            s.channels[ch.id] = ch
+        elif op == OP_STATISTICS:
+            stats_seen = True
+            s.message_count = sub.u64("statistics message count")
+            sub.u16("schema count")
+            sub.u32("channel count")
+            sub.u32("attachment count")
+            sub.u32("metadata count")
+            s.chunk_count = sub.u32("chunk count")
+            s.message_start_time = sub.u64("message start time")
+            s.message_end_time = sub.u64("message end time")
+            n = sub.u32("channel message counts")
+            end = sub.pos + n
+            while sub.pos < end:
+                cid = sub.u16("channel id")
+                s.channel_message_counts[cid] = sub.u64("channel message count")
+        elif op == OP_METADATA_INDEX:
+            offset = sub.u64("metadata offset")
+            length = sub.u64("metadata length")
+            sub.string("metadata name")
+            metadata_at.append((offset, length))
+        elif op == OP_FOOTER:
+            break
+    if not stats_seen:
+        raise TraceError(path, "summary", "no statistics record in the summary section")
+    return s, metadata_at
