@@ -1,0 +1,61 @@
+"""Name -> plug-in registries for policies, strategies and delay models.
+
+A plug-in is one decorated class (or factory) in one file: ``@POLICIES.register("lru")``.
+A duplicate name raises; an unknown name lists the valid ones and suggests the closest.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Callable, Iterator
+from typing import Generic, TypeVar
+
+from cachesim.errors import ConfigError
+
+T = TypeVar("T")
+
+
+class Registry(Generic[T]):
+    """A named collection of plug-ins of one kind (``kind`` names it in error messages)."""
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+        self._items: dict[str, T] = {}
+
+    def register(self, name: str, *, replace: bool = False) -> Callable[[T], T]:
+        """Decorator that adds ``obj`` under ``name``; ``replace=True`` overrides on purpose."""
+
+        def deco(obj: T) -> T:
+            self.add(name, obj, replace=replace)
+            return obj
+
+        return deco
+
+    def add(self, name: str, obj: T, *, replace: bool = False) -> None:
+        if not name or name != name.strip():
+            raise ConfigError(f"{self.kind} name must be a non-empty string without surrounding spaces; got {name!r}")
+        if name in self._items and not replace:
+            raise ConfigError(f"{self.kind} {name!r} is already registered (pass replace=True to override)")
+        self._items[name] = obj
+
+    def get(self, name: str) -> T:
+        try:
+            return self._items[name]
+        except KeyError:
+            close = difflib.get_close_matches(name, list(self._items), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ConfigError(
+                f"unknown {self.kind} {name!r}{hint} (known: {', '.join(sorted(self._items)) or 'none'})"
+            ) from None
+
+    def names(self) -> list[str]:
+        return sorted(self._items)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._items
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
+
+    def __len__(self) -> int:
+        return len(self._items)

@@ -1,0 +1,99 @@
+"""The contract between the synthetic-trace generator and a benchmark profile.
+
+A profile is a small *task model*: per episode it keeps a task state (objects found, items held,
+sub-goals done, ...) that evolves as plans execute, and at each decision it proposes the plan an
+LLM planner would choose in that state. Transitions therefore depend on the state, as in the
+real tasks, rather than on a bare Markov chain. The generator (:mod:`cachesim.synth.generator`)
+owns the clock, the LLM-call records and the file; a profile owns only the task.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from cachesim.trace.episode import FieldSpec
+
+
+@dataclass(frozen=True)
+class PlanChoice:
+    """One decision as the task model makes it.
+
+    ``duration`` is in environment steps (>= 0; the plan ends at ``step + duration``);
+    ``outcome`` and ``subgoals_completed`` say how it ends; ``metadata`` is the task state at
+    the decision (every field of the profile's ``metadata_fields``); ``available`` the plan
+    types executable then, or None.
+    """
+
+    plan: str
+    plan_type: str
+    duration: int
+    metadata: dict[str, int | bool]
+    outcome: str = "completed"
+    subgoals_completed: int = 0
+    available: tuple[str, ...] | None = None
+
+
+@dataclass(frozen=True)
+class EnvEventSpec:
+    """An environment event the task model raises (e.g. another agent took the target)."""
+
+    step: int
+    kind: str
+    agent: str | None = None
+    plan_type: str | None = None
+    detail: str | None = None
+
+
+class EpisodeModel(Protocol):
+    """The mutable task state of one synthetic episode."""
+
+    def next_plan(self, agent: str, step: int) -> PlanChoice | None:
+        """The plan ``agent`` chooses at ``step`` (the previous plan of this agent has ended and
+        been applied). None means the agent has nothing left to do this episode."""
+        ...
+
+    def plan_ended(self, agent: str, choice: PlanChoice, end_step: int) -> list[EnvEventSpec]:
+        """Apply the effects of ``choice`` ending at ``end_step``; return any events it causes
+        for other agents."""
+        ...
+
+    @property
+    def done(self) -> bool:
+        """Whether the task is complete (every sub-goal finished)."""
+        ...
+
+    @property
+    def subgoals_done(self) -> int:
+        ...
+
+
+@dataclass(frozen=True)
+class BenchmarkProfile:
+    """Static description of a benchmark plus a factory for its episodes.
+
+    ``new_episode(rng, waste_rate)`` builds a fresh :class:`EpisodeModel`; ``waste_rate`` is the
+    planner model's probability of a wasted decision (a plan that fails or is canceled without
+    progress), from :mod:`cachesim.llm_models`. All randomness comes from ``rng``.
+    ``published_bigrams`` names the artifact file(s) the profile is calibrated against
+    (relative to ``shared/artifact``), and ``calibration`` states the distance reached.
+    """
+
+    name: str
+    agents: tuple[tuple[str, str], ...]
+    step_budget: int
+    seconds_per_step: float
+    plan_types: tuple[str, ...]
+    metadata_fields: tuple[FieldSpec, ...]
+    subgoals_total: int
+    latency_family: str
+    new_episode: "EpisodeFactory"
+    success_rule: str = "all"
+    published_bigrams: tuple[str, ...] = field(default_factory=tuple)
+    calibration: str = ""
+
+
+class EpisodeFactory(Protocol):
+    def __call__(self, rng: np.random.Generator, waste_rate: float) -> EpisodeModel: ...
