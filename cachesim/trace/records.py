@@ -37,6 +37,7 @@ _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")
 _CHUNK = struct.Struct("<QQQI")
 _FOOTER_LEN = 1 + 8 + 8 + 8 + 4
+_MAX_CHUNK = 1 << 31
 
 
 @dataclass
@@ -67,6 +68,8 @@ class Contents:
     sequences: dict[int, list[int]] = field(default_factory=dict)
     log_times: dict[int, list[int]] = field(default_factory=dict)
     payloads: dict[int, list[bytes]] = field(default_factory=dict)
+    data_end: tuple[int, int] | None = None
+    """Offset of the DataEnd record and the data-section CRC it declares (0: none)."""
 
     def topic_channels(self) -> dict[str, int]:
         return {c.topic: c.id for c in self.channels.values()}
@@ -105,7 +108,7 @@ class _Cursor:
 
     def need(self, n: int, what: str) -> None:
         if self.pos + n > self.end:
-            raise self.fail(f"file is truncated: {what} needs {n} bytes, {self.end - self.pos} left")
+            raise self.fail(f"{what} needs {n} bytes, {self.end - self.pos} left in its record")
 
     def u16(self, what: str) -> int:
         self.need(2, what)
@@ -178,11 +181,11 @@ def _walk(c: _Cursor, out: Contents, *, top: bool, dctx: zstandard.ZstdDecompres
     while c.pos < c.end:
         start = c.pos
         if c.pos + 9 > c.end:
-            raise c.fail("file is truncated inside a record header")
+            raise c.fail("cut inside a record header")
         op, length = rec.unpack_from(buf, c.pos)
         body = c.pos + 9
         if body + length > c.end:
-            raise c.fail(f"file is truncated: record opcode 0x{op:02x} declares {length} bytes, {c.end - body} left")
+            raise c.fail(f"record opcode 0x{op:02x} declares {length} bytes, {c.end - body} left")
         c.pos = body + length
         if op == OP_MESSAGE:
             if length < 22:
@@ -215,8 +218,10 @@ def _walk(c: _Cursor, out: Contents, *, top: bool, dctx: zstandard.ZstdDecompres
         elif op == OP_HEADER and top:
             out.profile = sub.string("header profile")
         elif op == OP_FOOTER and top:
+            c.pos = body
             return True
         elif op == OP_DATA_END and top:
+            out.data_end = (start, sub.u32("data section crc"))
             # What follows is the summary section: indexes and repeats of what we have read.
             return _expect_footer(c)
     return False
@@ -227,13 +232,14 @@ def _expect_footer(c: _Cursor) -> bool:
     buf = c.buf
     while c.pos < c.end:
         if c.pos + 9 > c.end:
-            raise c.fail("file is truncated inside the summary section")
+            raise c.fail("cut inside a summary record header")
         op, length = _REC.unpack_from(buf, c.pos)
         if c.pos + 9 + length > c.end:
-            raise c.fail(f"file is truncated: summary record opcode 0x{op:02x} declares {length} bytes")
-        c.pos += 9 + length
+            raise c.fail(f"summary record opcode 0x{op:02x} declares {length} bytes, more than remain")
         if op == OP_FOOTER:
+            c.pos += 9
             return True
+        c.pos += 9 + length
     return False
 
 
@@ -248,10 +254,12 @@ def _walk_chunk(c: _Cursor, out: Contents, dctx: zstandard.ZstdDecompressor) -> 
     data = c.buf[c.pos:c.pos + n]
     c.pos += n
     where = f"chunk at byte {chunk_at}: "
+    if size > _MAX_CHUNK:
+        raise TraceError(c.path, f"chunk at byte {chunk_at}", f"declares {size} uncompressed bytes, more than cachesim accepts ({_MAX_CHUNK})")
     if compression == "zstd":
         try:
             data = dctx.decompress(bytes(data), max_output_size=size)
-        except zstandard.ZstdError as exc:
+        except (zstandard.ZstdError, MemoryError) as exc:
             raise TraceError(c.path, f"chunk at byte {chunk_at}", f"zstd data is corrupt ({exc})") from None
     elif compression == "":
         data = bytes(data)
@@ -262,6 +270,26 @@ def _walk_chunk(c: _Cursor, out: Contents, dctx: zstandard.ZstdDecompressor) -> 
     if crc and zlib.crc32(data) != crc:
         raise TraceError(c.path, f"chunk at byte {chunk_at}", "checksum mismatch: the chunk is corrupt")
     _walk(_Cursor(data, c.path, 0, where), out, top=False, dctx=dctx)
+
+
+def _check_crcs(path: str, data: bytes) -> bool:
+    """Verify the summary and data-section checksums of a complete file; returns False when
+    the file does not end in a footer (it was cut short)."""
+    footer_at = len(data) - 8 - _FOOTER_LEN
+    if footer_at < 8 or data[-8:] != MAGIC or data[footer_at] != OP_FOOTER:
+        return False
+    summary_start, _, summary_crc = struct.unpack_from("<QQI", data, footer_at + 9)
+    if summary_start and not 8 <= summary_start <= footer_at:
+        raise TraceError(path, "footer", f"summary offset {summary_start} is outside the file: the footer is corrupt")
+    if summary_crc and zlib.crc32(data[summary_start or footer_at:footer_at + 25]) != summary_crc:
+        raise TraceError(path, "summary", "checksum mismatch: the summary section or footer is corrupt")
+    data_end_at = (summary_start or footer_at) - 13
+    if data_end_at < 8 or data[data_end_at] != OP_DATA_END or data[data_end_at + 1:data_end_at + 9] != b"\x04" + bytes(7):
+        raise TraceError(path, f"byte {max(data_end_at, 0)}", "no data-end record before the summary section: the file is corrupt")
+    (data_crc,) = _U32.unpack_from(data, data_end_at + 9)
+    if data_crc and zlib.crc32(data[:data_end_at]) != data_crc:
+        raise TraceError(path, "data section", "checksum mismatch: the data section is corrupt")
+    return True
 
 
 def read_contents(path: str, data: bytes | None = None) -> Contents:
@@ -276,13 +304,18 @@ def read_contents(path: str, data: bytes | None = None) -> Contents:
         raise TraceError(path, "header", "file is empty")
     if data[:8] != MAGIC:
         raise TraceError(path, "header", "not an MCAP file (bad magic bytes)")
+    complete = _check_crcs(path, data)
     out = Contents()
     c = _Cursor(memoryview(data), path)
     c.pos = 8
-    if not _walk(c, out, top=True, dctx=zstandard.ZstdDecompressor()):
-        raise TraceError(path, "footer", "file is truncated: no footer record")
-    if data[-8:] != MAGIC or c.pos != len(data) - 8:
-        raise TraceError(path, "footer", "file is truncated or has trailing bytes after the footer")
+    try:
+        found_footer = _walk(c, out, top=True, dctx=zstandard.ZstdDecompressor())
+    except TraceError as exc:
+        if complete:
+            raise
+        raise TraceError(path, exc.record, f"file is truncated ({len(data)} bytes, no footer): {exc.message}") from None
+    if not complete or not found_footer or c.pos + _FOOTER_LEN - 9 + 8 != len(data):
+        raise TraceError(path, "footer", f"file is truncated ({len(data)} bytes): no footer record at the end")
     return out
 
 

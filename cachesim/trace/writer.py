@@ -58,7 +58,8 @@ class TraceWriter:
         fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
         self._tmp = Path(tmp)
         self._stream = os.fdopen(fd, "wb")
-        self._mcap = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._mcap = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD,
+                            enable_data_crcs=True)
         self._mcap.start(profile=S.PROFILE, library="cachesim")
         self._schemas = {
             name: self._mcap.register_schema(name=name, encoding="jsonschema", data=S.schema_bytes(sch))

@@ -1,0 +1,201 @@
+"""Round trips, the episode model and the writer's guarantees for the v1 trace format."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import polars as pl
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from mcap.reader import make_reader
+from tracefactory import make_info, write_raw, write_small
+
+from cachesim.errors import TraceError, UnsupportedVersionError
+from cachesim.trace import TraceWriter, read_episode, read_episodes
+from cachesim.trace import schema as S
+from cachesim.trace.episode import Agent, FieldSpec
+from cachesim.trace.summary import summarize
+
+
+def test_round_trip_small(tmp_path):
+    ep = read_episode(write_small(tmp_path / "e.mcap"))
+    assert ep.info.success is True and ep.info.subgoals_done == 3
+    assert ep.info.totals == {"decisions": 5, "llm_calls": 5, "input_tokens": 100 * 5 + 0 + 1 + 2 + 0 + 1,
+                              "output_tokens": 10 * 5 + 0 + 1 + 2 + 0 + 1, "events": 1}
+    d = ep.decisions
+    assert d["agent"].to_list() == ["alice"] * 3 + ["bob"] * 2
+    assert d["step"].to_list() == [0, 10, 25, 0, 30]
+    assert d["end_step"].to_list() == [10, 25, 40, 30, 60]
+    assert d["plan_type_id"].to_list() == [0, 1, 2, 1, 2]
+    assert d["meta.carrying"].to_list() == [False, False, True, False, False]
+    assert d["available"][0].to_list() == ["explore", "go to", "grasp"]
+    assert ep.metadata_array().tolist() == [[0, 0], [1, 0], [0, 1], [0, 0], [1, 0]]
+    assert ep.llm_calls["decision"].to_list() == [0, 1, 2, 0, 1]
+    assert ep.llm_calls["latency_s"].to_list() == [2.5, 3.5, 4.5, 2.5, 3.5]
+    assert ep.events.row(0, named=True) == {"step": 20, "kind": "target_taken", "agent": "bob", "agent_idx": 1,
+                                            "plan_type": "grasp", "detail": "alice took it"}
+    assert ep.plan_type_sequence("alice") == ["explore", "go to", "grasp"]
+
+
+def test_log_time_is_simulated_time_in_integer_ns(tmp_path):
+    path = write_small(tmp_path / "e.mcap")
+    with open(path, "rb") as f:
+        times = sorted(m.log_time for _, _, m in make_reader(f).iter_messages())
+    assert times[0] == 0 and times[-1] == 30 * 500_000_000  # step 30 x 0.5 s
+
+
+def test_files_open_with_the_mcap_library(tmp_path):
+    path = write_small(tmp_path / "e.mcap")
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        msgs = list(reader.iter_messages())
+        meta = list(reader.iter_metadata())
+    assert summary.statistics.message_count == 11 and summary.statistics.chunk_count >= 1
+    assert all(ch.message_encoding == "json" for ch in summary.channels.values())
+    assert all(sc.encoding == "jsonschema" for sc in summary.schemas.values())
+    assert {m.topic for _, m, _ in [(s, c, m) for s, c, m in msgs]} >= {"/decisions/alice", "/llm_calls/bob", "/events"}
+    for schema, _, message in msgs:
+        json.loads(message.data)
+        json.loads(schema.data)
+    assert meta[0].name == S.EPISODE_METADATA
+
+
+def test_summary_reads_counts_without_messages(tmp_path):
+    s = summarize(str(write_small(tmp_path / "e.mcap")))
+    assert s.decisions_per_agent() == {"alice": 3, "bob": 2}
+    assert s.llm_calls_per_agent() == {"alice": 3, "bob": 2}
+    assert s.channels["/events"] == 1 and s.message_count == 11
+    assert (s.start_s, s.end_s) == (0.0, 15.0)
+
+
+def test_unknown_major_version_is_refused(tmp_path):
+    rec = make_info().to_json() | {"format_version": "2.0"}
+    path = write_raw(tmp_path / "v2.mcap", rec, [])
+    with pytest.raises(UnsupportedVersionError, match=r"version 2.0 is not supported: this cachesim reads 1.x"):
+        read_episode(path)
+
+
+def test_newer_minor_version_is_read(tmp_path):
+    rec = make_info().to_json() | {"format_version": "1.7"}
+    ep = read_episode(write_raw(tmp_path / "v17.mcap", rec, []))
+    assert ep.info.format_version == "1.7" and ep.n_decisions == 0
+
+
+def test_writer_leaves_no_file_when_the_loop_crashes(tmp_path):
+    path = tmp_path / "e.mcap"
+    with pytest.raises(RuntimeError), TraceWriter(path, make_info()) as w:
+        w.decision("alice", step=0, end_step=3, plan="x", plan_type="explore", metadata={"held": 0, "carrying": False})
+        raise RuntimeError("agent crashed")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_writer_keeps_the_old_file_until_the_new_one_is_complete(tmp_path):
+    path = write_small(tmp_path / "e.mcap")
+    before = path.read_bytes()
+    with pytest.raises(RuntimeError), TraceWriter(path, make_info()):
+        raise RuntimeError("crash")
+    assert path.read_bytes() == before
+
+
+def test_writer_refuses_what_the_format_forbids(tmp_path):
+    with TraceWriter(tmp_path / "e.mcap", make_info()) as w:
+        meta = {"held": 0, "carrying": False}
+        with pytest.raises(TraceError, match="not in the episode's plan_types"):
+            w.decision("alice", step=0, end_step=1, plan="x", plan_type="fly", metadata=meta)
+        with pytest.raises(TraceError, match="unknown agent"):
+            w.decision("carol", step=0, end_step=1, plan="x", plan_type="explore", metadata=meta)
+        with pytest.raises(TraceError, match="end_step 1 < step 5"):
+            w.decision("bob", step=5, end_step=1, plan="x", plan_type="explore", metadata=meta)
+        with pytest.raises(TraceError, match="latency_s must be finite"):
+            w.llm_call("bob", step=0, latency_s=math.nan, input_tokens=1, output_tokens=1, model="m", plan="x")
+        with pytest.raises(TraceError, match="missing"):
+            w.decision("alice", step=0, end_step=1, plan="x", plan_type="explore", metadata={"held": 1})
+
+
+def test_finish_cancels_running_plans(tmp_path):
+    with TraceWriter(tmp_path / "e.mcap", make_info()) as w:
+        w.begin_plan("alice", step=7, plan="x", plan_type="explore", metadata={"held": 0, "carrying": False})
+        w.finish(success=False, subgoals_done=0, end_step=42)
+    d = read_episode(tmp_path / "e.mcap").decisions
+    assert d.select("end_step", "outcome").row(0) == (42, "canceled")
+
+
+def test_read_episodes_streams_a_directory_in_order(tmp_path):
+    for k in (2, 0, 1):
+        write_small(tmp_path / "sub" / f"e{k}.mcap", episode_id=f"ep{k}")
+    ids = [e.info.episode_id for e in read_episodes(tmp_path)]
+    assert ids == ["ep0", "ep1", "ep2"]
+    with pytest.raises(TraceError, match="no such file"):
+        list(read_episodes([tmp_path / "missing.mcap"]))
+
+
+def test_reader_names_the_record_with_a_bad_message(tmp_path):
+    rec = make_info().to_json()
+    good = {"agent": "alice", "index": 0, "step": 0, "plan": "p", "plan_type": "explore",
+            "metadata": {"held": 0, "carrying": False}, "end_step": 1, "outcome": "completed", "subgoals_completed": 0}
+    path = write_raw(tmp_path / "bad.mcap", rec, [("/decisions/alice", good), ("/decisions/alice", b"{not json")])
+    with pytest.raises(TraceError, match=r"/decisions/alice #1: message is not valid JSON"):
+        read_episode(path)
+    missing = {k: v for k, v in good.items() if k != "plan_type"}
+    path = write_raw(tmp_path / "bad2.mcap", rec, [("/decisions/alice", missing)])
+    with pytest.raises(TraceError, match=r"/decisions/alice #0: required field 'plan_type'"):
+        read_episode(path)
+
+
+# -- property test: any episode the writer accepts reads back unchanged ----------------------
+
+_types = st.lists(st.text("abcdefgh ", min_size=1, max_size=8).map(str.strip).filter(bool),
+                  min_size=1, max_size=5, unique=True)
+
+
+@st.composite
+def episodes(draw):
+    plan_types = draw(_types)
+    n_agents = draw(st.integers(1, 3))
+    agents = tuple(Agent(f"a{k}", draw(st.sampled_from(["arm", "dog", "agent"]))) for k in range(n_agents))
+    fields = (FieldSpec("n", "int", 2), FieldSpec("flag", "bool", 1))
+    plans = {}
+    for a in agents:
+        step = 0
+        seq = []
+        for _ in range(draw(st.integers(0, 12))):
+            dur = draw(st.integers(0, 20))
+            seq.append(dict(step=step, end_step=step + dur, plan_type=draw(st.sampled_from(plan_types)),
+                            plan=draw(st.text(max_size=12)), n=draw(st.integers(-1000, 10**6)),
+                            flag=draw(st.booleans()), outcome=draw(st.sampled_from(["completed", "canceled", "failed"])),
+                            latency=draw(st.floats(0, 100, allow_nan=False)), tin=draw(st.integers(0, 10**6))))
+            step += dur + draw(st.integers(0, 3))
+        plans[a.id] = seq
+    budget = max([p["end_step"] for s in plans.values() for p in s] + [1])
+    info = make_info(agents=agents, plan_types=tuple(plan_types), metadata_fields=fields, step_budget=budget)
+    return info, plans
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(episodes())
+def test_property_round_trip(tmp_path, ep):
+    info, plans = ep
+    path = tmp_path / "p.mcap"
+    with TraceWriter(path, info) as w:
+        for agent, seq in plans.items():
+            for p in seq:
+                w.begin_plan(agent, step=p["step"], plan=p["plan"], plan_type=p["plan_type"],
+                             metadata={"n": p["n"], "flag": p["flag"]})
+                w.llm_call(agent, step=p["step"], latency_s=p["latency"], input_tokens=p["tin"], output_tokens=1,
+                           model="m", plan=p["plan"])
+                w.end_plan(agent, end_step=p["end_step"], outcome=p["outcome"])
+    got = read_episode(path)
+    want = [(a, k, p["step"], p["end_step"], p["plan"], p["plan_type"], p["outcome"], p["n"], p["flag"])
+            for a, seq in plans.items() for k, p in enumerate(seq)]
+    cols = ["agent", "index", "step", "end_step", "plan", "plan_type", "outcome", "meta.n", "meta.flag"]
+    assert got.decisions.select(cols).rows() == want
+    types = list(info.plan_types)
+    assert got.decisions["plan_type_id"].to_list() == [types.index(w[5]) for w in want]
+    assert got.llm_calls["latency_s"].to_list() == [p["latency"] for s in plans.values() for p in s]
+    assert got.llm_calls["input_tokens"].sum() == sum(p["tin"] for s in plans.values() for p in s)
+    assert got.metadata_array().dtype == np.int64
+    assert isinstance(got.decisions, pl.DataFrame)
