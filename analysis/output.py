@@ -1,0 +1,122 @@
+"""Saving figures and tables, and the house style that keeps them readable in greyscale."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import polars as pl  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+COLORS: tuple[str, ...] = ("#1b1b1b", "#4c72b0", "#dd8452", "#8c8c8c", "#55a868", "#c44e52", "#937860")
+"""Dark-to-light order with distinct luminance, so series stay apart when printed in grey."""
+HATCHES: tuple[str, ...] = ("", "//", "..", "xx", "\\\\", "--", "oo")
+MARKERS: tuple[str, ...] = ("o", "s", "^", "D", "v", "P", "X")
+LINESTYLES: tuple[str, ...] = ("-", "--", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1)), (0, (1, 1)))
+
+STYLE = {
+    "figure.dpi": 110,
+    "savefig.dpi": 200,
+    "font.size": 9,
+    "axes.titlesize": 10,
+    "axes.labelsize": 9,
+    "legend.fontsize": 8,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "savefig.bbox": "tight",
+    "pdf.fonttype": 42,
+    "svg.hashsalt": "cachesim",
+    "path.simplify": False,
+}
+
+
+def new_figure(width: float = 6.0, height: float = 3.2, ncols: int = 1, nrows: int = 1, **kw):
+    """A figure in the house style; returns ``(fig, axes)`` like ``plt.subplots``."""
+    with plt.rc_context(STYLE):
+        return plt.subplots(nrows, ncols, figsize=(width, height), **kw)
+
+
+def _atomic_write(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_figure(fig: Figure, out_dir: str | os.PathLike[str], name: str) -> list[Path]:
+    """Write ``name.png`` and ``name.pdf`` under ``out_dir`` (atomically); returns the paths."""
+    out = Path(out_dir)
+    paths = []
+    with plt.rc_context(STYLE):
+        for ext in ("png", "pdf"):
+            p = out / f"{name}.{ext}"
+            _atomic_write(p, lambda tmp, ext=ext: fig.savefig(tmp, format=ext, metadata=_METADATA[ext]))
+            paths.append(p)
+    plt.close(fig)
+    return paths
+
+
+_METADATA = {"png": {"Software": None}, "pdf": {"CreationDate": None, "ModDate": None, "Producer": None}}
+
+
+def markdown_table(df: pl.DataFrame, float_fmt: str = "{:.3g}") -> str:
+    cols = df.columns
+    rows = [[_fmt(v, float_fmt) for v in r] for r in df.iter_rows()]
+    out = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(out) + "\n"
+
+
+def latex_table(df: pl.DataFrame, caption: str, label: str, float_fmt: str = "{:.3g}") -> str:
+    esc = lambda s: str(s).replace("_", r"\_").replace("%", r"\%").replace("&", r"\&")  # noqa: E731
+    cols = df.columns
+    lines = [r"\begin{table}[t]", r"\centering", f"\\caption{{{esc(caption)}}}", f"\\label{{{label}}}",
+             r"\begin{tabular}{" + "l" * 1 + "r" * (len(cols) - 1) + "}", r"\toprule",
+             " & ".join(esc(c) for c in cols) + r" \\", r"\midrule"]
+    lines += [" & ".join(esc(_fmt(v, float_fmt)) for v in r) + r" \\" for r in df.iter_rows()]
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(v, float_fmt: str) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return float_fmt.format(v)
+    return str(v)
+
+
+def save_table(df: pl.DataFrame, out_dir: str | os.PathLike[str], name: str, caption: str,
+               float_fmt: str = "{:.3g}") -> list[Path]:
+    """Write ``name.md`` (caption as a heading) and ``name.tex`` under ``out_dir``."""
+    out = Path(out_dir)
+    md = out / f"{name}.md"
+    tex = out / f"{name}.tex"
+    _atomic_write(md, lambda tmp: Path(tmp).write_text(f"**{caption}**\n\n" + markdown_table(df, float_fmt)))
+    _atomic_write(tex, lambda tmp: Path(tmp).write_text(latex_table(df, caption, f"tab:{name}", float_fmt)))
+    return [md, tex]
+
+
+def bar_groups(ax, labels: Sequence[str], series: dict[str, Sequence[float]], *, width: float = 0.8) -> None:
+    """Grouped bars: one group per label, one bar per series, colour and hatch per series."""
+    n = len(series)
+    w = width / max(n, 1)
+    for k, (name, values) in enumerate(series.items()):
+        xs = [i - width / 2 + w * (k + 0.5) for i in range(len(labels))]
+        ax.bar(xs, values, w, label=name, color=COLORS[k % len(COLORS)], hatch=HATCHES[k % len(HATCHES)],
+               edgecolor="white" if k == 0 else "#1b1b1b", linewidth=0.5)
+    ax.set_xticks(range(len(labels)), labels)
