@@ -27,3 +27,24 @@ class UnsupportedVersionError(TraceError):
 
 class ConfigError(CachesimError):
     """A configuration value (strategy, policy, delay model, knob) is invalid."""
+
+
+class CacheFileError(CachesimError):
+    """A published cache file (or a prefill file) is unreadable or breaks its format.
+
+    ``path`` is the file, ``line`` the 1-based line where the problem is (or None when no line
+    applies, for example an empty file), ``record`` an optional locator inside the file (a JSON
+    pointer such as ``/bigrams/success/wait/0``), ``message`` what is wrong.
+    """
+
+    def __init__(self, path: str, line: int | None, message: str, record: str | None = None) -> None:
+        self.path = str(path)
+        self.line = line
+        self.record = record
+        self.message = message
+        where = [self.path]
+        if line is not None:
+            where.append(f"line {line}")
+        if record:
+            where.append(record)
+        super().__init__(": ".join([*where, message]))

@@ -31,11 +31,11 @@ def _block(s: TraceSummary) -> str:
         f"  episode     {i.episode_id}  ({i.benchmark}, planner {i.planner_model}, format {i.format_version})",
         f"  outcome     success={str(i.success).lower()}  sub-goals {i.subgoals_done}/{i.subgoals_total}",
         f"  budget      {i.step_budget} steps x {i.seconds_per_step:g} s",
-        f"  agents      " + ", ".join(f"{a.id} ({a.role})" for a in i.agents),
+        "  agents      " + ", ".join(f"{a.id} ({a.role})" for a in i.agents),
         f"  time range  {s.start_s:.1f} s .. {s.end_s:.1f} s  ({s.message_count} messages in {s.chunk_count} chunks)",
-        f"  decisions   " + ", ".join(f"{a}: {n}" for a, n in s.decisions_per_agent().items()),
+        "  decisions   " + ", ".join(f"{a}: {n}" for a, n in s.decisions_per_agent().items()),
         f"  LLM calls   {sum(s.llm_calls_per_agent().values())}  tokens in {t.get('input_tokens', '?')}, out {t.get('output_tokens', '?')}",
-        f"  provenance  " + ", ".join(f"{k}={v}" for k, v in sorted(i.provenance.items())),
+        "  provenance  " + ", ".join(f"{k}={v}" for k, v in sorted(i.provenance.items())),
         "  channels    " + ", ".join(f"{topic} ({n})" for topic, n in sorted(s.channels.items())),
     ]
     return "\n".join(lines)

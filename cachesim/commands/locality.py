@@ -1,0 +1,130 @@
+"""``cachesim locality``: n-gram locality of the plan types in traces.
+
+    cachesim locality TRACES... [--n 2] [--top 3] [--json] [--by role|agent|benchmark]
+                      [--collapse] [--start TOKEN] [--condition FIELD]
+
+One sequence per agent-episode; ``--by`` (repeatable) splits the statistics by group keys.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Iterable, Iterator
+from typing import Any, TextIO
+
+from cachesim.errors import ConfigError
+from cachesim.locality import (
+    NgramStats,
+    SequenceItem,
+    grouped_ngram_stats,
+    locality_json,
+    ngram_stats,
+)
+from cachesim.trace.episode import META_PREFIX, Episode
+
+GROUP_KEYS: tuple[str, ...] = ("role", "agent", "benchmark", "episode")
+
+
+def episode_sequences(episodes: Iterable[Episode]) -> Iterator[SequenceItem]:
+    """One ``(group keys, plan types, metadata columns)`` per agent of every episode.
+
+    Group keys: ``role``, ``agent``, ``benchmark``, ``episode``. Metadata columns: every
+    metadata field (by its name, without the ``meta.`` prefix) and ``step``.
+    """
+    for ep in episodes:
+        for idx, agent in enumerate(ep.info.agents):
+            dec = ep.agent_decisions(idx)
+            cols: dict[str, list[Any]] = {"step": dec["step"].to_list()}
+            for f in ep.info.metadata_fields:
+                cols[f.name] = dec[META_PREFIX + f.name].to_list()
+            keys = {"role": agent.role, "agent": agent.id, "benchmark": ep.info.benchmark,
+                    "episode": ep.info.episode_id}
+            yield keys, dec["plan_type"].to_list(), cols
+
+
+def compute(
+    sequences: Iterable[SequenceItem],
+    *,
+    n: int = 2,
+    top: int = 3,
+    by: list[str] | None = None,
+    collapse: bool = False,
+    start: str | None = None,
+    condition: str | None = None,
+) -> NgramStats | dict[str, NgramStats]:
+    """The statistics the command prints: one set, or one per group when ``by`` is given."""
+    kw: dict[str, Any] = dict(max_n=n, top_k=top, collapse=collapse, start_token=start,
+                              condition_field=condition)
+    if by:
+        return grouped_ngram_stats(sequences, by, **kw)
+    return ngram_stats(sequences, **kw)
+
+
+def render(stats: NgramStats, out: TextIO, *, title: str | None = None) -> None:
+    """A readable table: per-n summary, then every context of the highest n."""
+    if title:
+        print(f"== {title}", file=out)
+    for n, s in stats.summary.items():
+        pred = f"{s.top1_predictability:.3f}" if s.top1_predictability is not None else "-"
+        print(f"n={n}: {s.transitions} transitions, {s.contexts} contexts, "
+              f"H(next|context)={s.conditional_entropy_bits:.3f} bits, top-1 predictability={pred}",
+              file=out)
+    if not stats.orders:
+        return
+    n_max = max(stats.orders)
+    ctxs = sorted(stats.orders[n_max].values(), key=lambda c: (-c.total, c.context))
+    if not ctxs:
+        return
+    width = min(max(len(c.context or "(none)") for c in ctxs), 48)
+    print(f"\n{'context':<{width}}  {'N':>6}  {'H bits':>6}  top successors (p, p among top)", file=out)
+    for c in ctxs:
+        tops = ", ".join(f"{s.next} {s.count} ({s.p:.1%}, {s.p_top:.1%})"
+                         for s in c.successors if s.p_top is not None)
+        print(f"{(c.context or '(none)'):<{width}}  {c.total:>6}  {c.entropy_bits:>6.3f}  {tops}", file=out)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cachesim.trace import read_episodes
+
+    if args.n < 1:
+        raise ConfigError(f"--n must be >= 1; got {args.n}")
+    if args.top < 1:
+        raise ConfigError(f"--top must be >= 1; got {args.top}")
+    stats = compute(episode_sequences(read_episodes(args.traces)), n=args.n, top=args.top, by=args.by,
+                    collapse=args.collapse, start=args.start, condition=args.condition)
+    out = sys.stdout
+    if args.json:
+        json.dump(locality_json(stats), out, indent=2, ensure_ascii=False)
+        out.write("\n")
+    elif isinstance(stats, NgramStats):
+        render(stats, out)
+    else:
+        for i, (name, s) in enumerate(stats.items()):
+            if i:
+                print(file=out)
+            render(s, out, title=name)
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = subparsers.add_parser(
+        "locality",
+        help="n-gram locality statistics of plan types in traces",
+        description="N-gram successor statistics (counts, probabilities, top-k shares, entropy, "
+                    "top-1 predictability) of the plan types in trace files, one sequence per "
+                    "agent-episode.",
+    )
+    p.add_argument("traces", nargs="+", metavar="TRACES", help="trace files or directories")
+    p.add_argument("--n", type=int, default=2, help="largest n-gram order (statistics for 1..n; default 2)")
+    p.add_argument("--top", type=int, default=3, help="k of the top-k shares (default 3)")
+    p.add_argument("--json", action="store_true", help="print the locality JSON object")
+    p.add_argument("--by", action="append", choices=GROUP_KEYS, help="split by a group key (repeatable)")
+    p.add_argument("--collapse", action="store_true",
+                   help="drop consecutive duplicate plan types first (as the published counts do)")
+    p.add_argument("--start", metavar="TOKEN", default=None,
+                   help="count episode starts as a context named TOKEN (the files use 'none'/'None')")
+    p.add_argument("--condition", metavar="FIELD", default=None,
+                   help="condition contexts on a metadata field's value at the predicted decision")
+    p.set_defaults(func=run)
