@@ -11,9 +11,11 @@ import io
 import json
 import os
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import polars as pl
 
 from cachesim.errors import TraceError, UnsupportedVersionError
@@ -88,97 +90,183 @@ _REQUIRED = {
     "llm_call": ("agent", "step", "latency_s", "input_tokens", "output_tokens", "model", "plan"),
     "event": ("step", "kind"),
 }
+_TOPICS = {"decision": S.DECISION_TOPIC, "llm_call": S.LLM_CALL_TOPIC}
+_ORDER = {
+    "decision": ["agent", "agent_idx", "index", "step", "end_step", "plan", "plan_type", "plan_type_id",
+                 "outcome", "subgoals_completed", "available"],
+    "llm_call": ["agent", "agent_idx", "step", "latency_s", "input_tokens", "output_tokens", "model",
+                 "plan", "plan_type", "plan_type_id", "decision"],
+    "event": ["step", "kind", "agent", "agent_idx", "plan_type", "detail"],
+}
+_SORT = {"decision": ["_file", "agent_idx", "step", "index"], "llm_call": ["_file", "agent_idx", "step"],
+         "event": ["_file", "step"]}
 
 
-def _decode_batch(path: str, contents: Contents, topics: list[str], schema: dict[str, pl.DataType],
-                  kind: str) -> pl.DataFrame:
-    ids = contents.topic_channels()
+@dataclass(frozen=True)
+class _Source:
+    path: str
+    contents: Contents
+    info: EpisodeInfo
+
+    def topics(self, kind: str) -> list[str]:
+        have = self.contents.topic_channels()
+        if kind == "event":
+            return [S.EVENT_TOPIC] if S.EVENT_TOPIC in have else []
+        return [t for a in self.info.agent_ids if (t := _TOPICS[kind].format(agent=a)) in have]
+
+    def messages(self, kind: str) -> tuple[list[bytes], list[tuple[str, int]]]:
+        ids = self.contents.topic_channels()
+        blobs: list[bytes] = []
+        where: list[tuple[str, int]] = []
+        for topic in self.topics(kind):
+            blobs.extend(self.contents.payloads[ids[topic]])
+            where.extend((topic, seq) for seq in self.contents.sequences[ids[topic]])
+        return blobs, where
+
+
+def _decode_kind(group: list[_Source], kind: str) -> list[pl.DataFrame]:
+    """Decode one message kind of files that share agents, plan types and metadata fields in
+    one polars call, check it, and split it back into one frame per file."""
+    info = group[0].info
+    schema = _decision_schema(info) if kind == "decision" else _LLM_SCHEMA if kind == "llm_call" else _EVENT_SCHEMA
     blobs: list[bytes] = []
-    where: list[tuple[str, int]] = []
-    for topic in topics:
-        cid = ids[topic]
-        blobs.extend(contents.payloads[cid])
-        where.extend((topic, seq) for seq in contents.sequences[cid])
+    counts: list[int] = []
+    for src in group:
+        ids = src.contents.topic_channels()
+        n = len(blobs)
+        for topic in src.topics(kind):
+            blobs.extend(src.contents.payloads[ids[topic]])
+        counts.append(len(blobs) - n)
     if not blobs:
-        return pl.DataFrame(schema=schema)
+        empty = pl.DataFrame(schema=schema)
+        return [_finish_kind(empty.with_columns(pl.lit(0, pl.UInt32).alias("_file")), kind, info)] * len(group)
     try:
         df = pl.read_ndjson(io.BytesIO(b"\n".join(blobs)), schema=schema)
-    except Exception:  # noqa: BLE001 - polars raises several kinds; we name the record below
-        _raise_first_bad(path, blobs, where)
-        raise
-    if df.height != len(blobs):
-        _raise_first_bad(path, blobs, where)
-        raise TraceError(path, kind, f"decoded {df.height} rows from {len(blobs)} messages")
-    for col in _REQUIRED[kind]:
-        nulls = df[col].is_null()
-        if nulls.any():
-            i = int(nulls.arg_max())
-            topic, seq = where[i]
-            raise TraceError(path, f"{topic} #{seq}", f"required field {col!r} is missing or null")
-    return df
+    except Exception:  # noqa: BLE001 - polars raises several kinds; the record is named below
+        df = None
+    if df is None or df.height != len(blobs):
+        for src in group:
+            _raise_first_bad(src, kind)
+        raise TraceError(group[0].path, kind, f"could not decode {len(blobs)} messages")
+    files = np.repeat(np.arange(len(group), dtype=np.uint32), counts)
+    agents = {a: i for i, a in enumerate(info.agent_ids)}
+    types = {t: i for i, t in enumerate(info.plan_types)}
+    cols = [pl.Series("_file", files),
+            pl.col("agent").replace_strict(agents, default=None, return_dtype=pl.Int16).alias("agent_idx")]
+    if kind != "event":
+        cols.append(pl.col("plan_type").replace_strict(types, default=None, return_dtype=pl.Int16).alias("plan_type_id"))
+    if kind == "decision":
+        cols += [pl.col("metadata").struct.field(f.name).alias(META_PREFIX + f.name) for f in info.metadata_fields]
+    df = df.with_columns(cols)
+    checks = [pl.col(c).is_null().alias(f"missing:{c}") for c in _REQUIRED[kind]]
+    if kind != "event":
+        checks.append((pl.col("agent_idx").is_null() & pl.col("agent").is_not_null()).alias("unknown agent"))
+        checks.append((pl.col("plan_type_id").is_null() & pl.col("plan_type").is_not_null()).alias("unknown plan type"))
+    if kind == "decision":
+        checks.append(pl.col("outcome").is_in(list(OUTCOMES)).not_().alias("bad outcome"))
+    bad = df.select(pl.any_horizontal(checks).arg_max().alias("row"), pl.any_horizontal(checks).any().alias("any"))
+    if bad["any"][0]:
+        _raise_check(group, df, int(bad["row"][0]), kind, counts, checks)
+    if not _is_sorted(df, _SORT[kind]):
+        df = df.sort(_SORT[kind], maintain_order=True)
+    df = _finish_kind(df, kind, info)
+    out = []
+    offset = 0
+    for n in counts:
+        out.append(df.slice(offset, n))
+        offset += n
+    return out
 
 
-def _raise_first_bad(path: str, blobs: list[bytes], where: list[tuple[str, int]]) -> None:
+def _is_sorted(df: pl.DataFrame, keys: list[str]) -> bool:
+    """Whether rows are already in lexicographic order of ``keys`` (writers emit them so,
+    and skipping the sort saves most of the decode time)."""
+    if df.height < 2:
+        return True
+    ties = np.ones(df.height - 1, dtype=bool)
+    for key in keys:
+        d = np.diff(df[key].to_numpy().astype(np.int64, copy=False))
+        if (ties & (d < 0)).any():
+            return False
+        ties &= d == 0
+    return True
+
+
+def _finish_kind(df: pl.DataFrame, kind: str, info: EpisodeInfo) -> pl.DataFrame:
+    order = _ORDER[kind] + ([META_PREFIX + f.name for f in info.metadata_fields] if kind == "decision" else [])
+    if "agent_idx" not in df.columns:
+        df = df.with_columns(pl.lit(None, pl.Int16).alias("agent_idx"),
+                             *([pl.lit(None, pl.Int16).alias("plan_type_id")] if kind != "event" else []),
+                             *[pl.lit(None, pl.Boolean if f.type == "bool" else pl.Int64).alias(META_PREFIX + f.name)
+                               for f in info.metadata_fields if kind == "decision"])
+    return df.select(order)
+
+
+def _raise_check(group: list[_Source], df: pl.DataFrame, row: int, kind: str, counts: list[int],
+                 checks: list[pl.Expr]) -> None:
+    file_idx = int(np.searchsorted(np.cumsum(counts), row, side="right"))
+    src = group[file_idx]
+    _, where = src.messages(kind)
+    topic, seq = where[row - sum(counts[:file_idx])]
+    flags = df.slice(row, 1).select(checks).row(0, named=True)
+    rec = df.slice(row, 1).row(0, named=True)
+    for name, hit in flags.items():
+        if not hit:
+            continue
+        if name.startswith("missing:"):
+            msg = f"required field {name.split(':', 1)[1]!r} is missing or null"
+        elif name == "unknown agent":
+            msg = f"agent {rec['agent']!r} is not in the episode's agents"
+        elif name == "unknown plan type":
+            msg = f"plan type {rec['plan_type']!r} is not in the episode's plan_types"
+        else:
+            msg = f"outcome {rec['outcome']!r} is not one of {OUTCOMES}"
+        raise TraceError(src.path, f"{topic} #{seq}", msg)
+
+
+def _raise_first_bad(src: _Source, kind: str) -> None:
+    blobs, where = src.messages(kind)
     for blob, (topic, seq) in zip(blobs, where, strict=True):
         try:
             msg = json.loads(blob)
         except ValueError as exc:
-            raise TraceError(path, f"{topic} #{seq}", f"message is not valid JSON ({exc})") from None
+            raise TraceError(src.path, f"{topic} #{seq}", f"message is not valid JSON ({exc})") from None
         if not isinstance(msg, dict):
-            raise TraceError(path, f"{topic} #{seq}", "message is not a JSON object")
-    raise TraceError(path, "messages", "messages do not match their schema (run `cachesim validate` for details)")
+            raise TraceError(src.path, f"{topic} #{seq}", "message is not a JSON object")
+    if blobs:
+        try:
+            pl.read_ndjson(io.BytesIO(b"\n".join(blobs)), schema=_decision_schema(src.info) if kind == "decision"
+                           else _LLM_SCHEMA if kind == "llm_call" else _EVENT_SCHEMA)
+        except Exception:  # noqa: BLE001
+            raise TraceError(src.path, kind, "messages do not match their schema (run `cachesim validate` for details)") from None
 
 
-def _encode_ids(path: str, df: pl.DataFrame, info: EpisodeInfo, topics_col: str = "plan_type",
-                allow_null_type: bool = False) -> pl.DataFrame:
-    agents = {a: i for i, a in enumerate(info.agent_ids)}
-    types = {t: i for i, t in enumerate(info.plan_types)}
-    df = df.with_columns(
-        pl.col("agent").replace_strict(agents, default=None, return_dtype=pl.Int16).alias("agent_idx"),
-        pl.col(topics_col).replace_strict(types, default=None, return_dtype=pl.Int16).alias("plan_type_id"),
-    )
-    bad_agent = df["agent_idx"].is_null() & df["agent"].is_not_null()
-    if bad_agent.any():
-        raise TraceError(path, "messages", f"agent {df['agent'][int(bad_agent.arg_max())]!r} is not in the episode's agents")
-    bad_type = df["plan_type_id"].is_null() & df[topics_col].is_not_null()
-    if not allow_null_type:
-        bad_type = bad_type | df[topics_col].is_null()
-    if bad_type.any():
-        raise TraceError(path, "messages", f"plan type {df[topics_col][int(bad_type.arg_max())]!r} is not in the episode's plan_types")
-    return df
+def _group_key(info: EpisodeInfo) -> tuple:
+    return (info.agent_ids, info.plan_types, tuple((f.name, f.type) for f in info.metadata_fields))
+
+
+def _decode_sources(sources: list[_Source]) -> list[Episode]:
+    """Episodes of many files, decoded together where their vocabularies agree."""
+    groups: dict[tuple, list[int]] = {}
+    for k, src in enumerate(sources):
+        groups.setdefault(_group_key(src.info), []).append(k)
+    out: list[Episode | None] = [None] * len(sources)
+    for members in groups.values():
+        group = [sources[k] for k in members]
+        frames = {kind: _decode_kind(group, kind) for kind in ("decision", "llm_call", "event")}
+        for j, k in enumerate(members):
+            out[k] = Episode(info=sources[k].info, decisions=frames["decision"][j], llm_calls=frames["llm_call"][j],
+                             events=frames["event"][j], path=sources[k].path)
+    return out  # type: ignore[return-value]
+
+
+def _source(path: str, contents: Contents) -> _Source:
+    return _Source(path, contents, episode_info(path, decode_episode_record(path, contents.metadata)))
 
 
 def episode_from_contents(path: str, contents: Contents) -> Episode:
-    """Build the Episode from a file's records (shared by the reader and the validator)."""
-    info = episode_info(path, decode_episode_record(path, contents.metadata))
-    topics = contents.topic_channels()
-    dec_topics = [S.DECISION_TOPIC.format(agent=a) for a in info.agent_ids if S.DECISION_TOPIC.format(agent=a) in topics]
-    llm_topics = [S.LLM_CALL_TOPIC.format(agent=a) for a in info.agent_ids if S.LLM_CALL_TOPIC.format(agent=a) in topics]
-    ev_topics = [S.EVENT_TOPIC] if S.EVENT_TOPIC in topics else []
-
-    dec = _decode_batch(path, contents, dec_topics, _decision_schema(info), "decision")
-    dec = _encode_ids(path, dec, info)
-    bad_outcome = ~dec["outcome"].is_in(list(OUTCOMES))
-    if bad_outcome.any():
-        raise TraceError(path, "decisions", f"outcome {dec['outcome'][int(bad_outcome.arg_max())]!r} is not one of {OUTCOMES}")
-    meta_cols = [pl.col("metadata").struct.field(f.name).alias(META_PREFIX + f.name) for f in info.metadata_fields]
-    dec = dec.with_columns(meta_cols).drop("metadata").sort(["agent_idx", "step", "index"])
-    dec = dec.select(
-        "agent", "agent_idx", "index", "step", "end_step", "plan", "plan_type", "plan_type_id",
-        "outcome", "subgoals_completed", "available", *[META_PREFIX + f.name for f in info.metadata_fields],
-    )
-
-    llm = _decode_batch(path, contents, llm_topics, _LLM_SCHEMA, "llm_call")
-    llm = _encode_ids(path, llm, info, allow_null_type=True).sort(["agent_idx", "step"], maintain_order=True)
-    llm = llm.select("agent", "agent_idx", "step", "latency_s", "input_tokens", "output_tokens", "model",
-                     "plan", "plan_type", "plan_type_id", "decision")
-
-    ev = _decode_batch(path, contents, ev_topics, _EVENT_SCHEMA, "event")
-    ev = ev.with_columns(
-        pl.col("agent").replace_strict({a: i for i, a in enumerate(info.agent_ids)}, default=None,
-                                       return_dtype=pl.Int16).alias("agent_idx")
-    ).sort("step", maintain_order=True).select("step", "kind", "agent", "agent_idx", "plan_type", "detail")
-    return Episode(info=info, decisions=dec, llm_calls=llm, events=ev, path=path)
+    """Build the Episode from a file's records."""
+    return _decode_sources([_source(path, contents)])[0]
 
 
 def read_episode(path: str | os.PathLike[str]) -> Episode:
@@ -203,7 +291,22 @@ def trace_paths(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]
     return out
 
 
-def read_episodes(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]) -> Iterator[Episode]:
-    """Stream the episodes of many files or directories, one at a time."""
+def read_episodes(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]], *,
+                  batch_messages: int = 200_000) -> Iterator[Episode]:
+    """Stream the episodes of many files or directories, in order.
+
+    Files are read a batch at a time (up to ``batch_messages`` messages, at least one file) and
+    decoded together, which amortises the per-call cost of the decoder over small files while
+    keeping memory bounded by the batch.
+    """
+    batch: list[_Source] = []
+    size = 0
     for p in trace_paths(paths):
-        yield read_episode(p)
+        contents = read_contents(str(p))
+        batch.append(_source(str(p), contents))
+        size += sum(len(v) for v in contents.payloads.values())
+        if size >= batch_messages:
+            yield from _decode_sources(batch)
+            batch, size = [], 0
+    if batch:
+        yield from _decode_sources(batch)

@@ -34,7 +34,7 @@ _U16 = struct.Struct("<H")
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
-_MSG = struct.Struct("<HIQQ")
+_MSG = struct.Struct("<HI")
 _CHUNK = struct.Struct("<QQQI")
 _FOOTER_LEN = 1 + 8 + 8 + 8 + 4
 _MAX_CHUNK = 1 << 31
@@ -59,14 +59,13 @@ class SchemaInfo:
 @dataclass
 class Contents:
     """What one pass over a file collected: schemas, channels, metadata and, per channel,
-    the messages' sequence numbers, log times and payloads."""
+    the messages' sequence numbers and payloads."""
 
     profile: str = ""
     schemas: dict[int, SchemaInfo] = field(default_factory=dict)
     channels: dict[int, ChannelInfo] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     sequences: dict[int, list[int]] = field(default_factory=dict)
-    log_times: dict[int, list[int]] = field(default_factory=dict)
     payloads: dict[int, list[bytes]] = field(default_factory=dict)
     data_end: tuple[int, int] | None = None
     """Offset of the DataEnd record and the data-section CRC it declares (0: none)."""
@@ -177,7 +176,7 @@ def _walk(c: _Cursor, out: Contents, *, top: bool, dctx: zstandard.ZstdDecompres
     buf = c.buf
     msg = _MSG
     rec = _REC
-    payloads, sequences, log_times = out.payloads, out.sequences, out.log_times
+    payloads, sequences = out.payloads, out.sequences
     while c.pos < c.end:
         start = c.pos
         if c.pos + 9 > c.end:
@@ -190,13 +189,12 @@ def _walk(c: _Cursor, out: Contents, *, top: bool, dctx: zstandard.ZstdDecompres
         if op == OP_MESSAGE:
             if length < 22:
                 raise c.fail(f"message record too short ({length} bytes)", start)
-            cid, seq, log_time, _ = msg.unpack_from(buf, body)
+            cid, seq = msg.unpack_from(buf, body)
             try:
-                payloads[cid].append(bytes(buf[body + 22:body + length]))
+                payloads[cid].append(buf[body + 22:body + length])
             except KeyError:
                 raise c.fail(f"message on channel id {cid}, which no channel record declares", start) from None
             sequences[cid].append(seq)
-            log_times[cid].append(log_time)
             continue
         sub = _Cursor(buf[body:body + length], c.path, c.base + body, c.where)
         if op == OP_CHANNEL:
@@ -206,7 +204,6 @@ def _walk(c: _Cursor, out: Contents, *, top: bool, dctx: zstandard.ZstdDecompres
             out.channels[ch.id] = ch
             payloads.setdefault(ch.id, [])
             sequences.setdefault(ch.id, [])
-            log_times.setdefault(ch.id, [])
         elif op == OP_SCHEMA:
             sch = _parse_schema(sub)
             out.schemas[sch.id] = sch
@@ -306,7 +303,7 @@ def read_contents(path: str, data: bytes | None = None) -> Contents:
         raise TraceError(path, "header", "not an MCAP file (bad magic bytes)")
     complete = _check_crcs(path, data)
     out = Contents()
-    c = _Cursor(memoryview(data), path)
+    c = _Cursor(data, path)
     c.pos = 8
     try:
         found_footer = _walk(c, out, top=True, dctx=zstandard.ZstdDecompressor())

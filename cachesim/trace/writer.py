@@ -31,6 +31,12 @@ from cachesim.trace.episode import OUTCOMES, EpisodeInfo
 _NS = 1_000_000_000
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 class TraceWriter:
     """Writes one episode; a context manager that commits the file only on a clean exit.
 
@@ -175,6 +181,7 @@ class TraceWriter:
         self._stream.flush()
         os.fsync(self._stream.fileno())
         self._stream.close()
+        os.chmod(self._tmp, 0o666 & ~_umask())
         os.replace(self._tmp, self.path)
         self._closed = True
         return self.path

@@ -1,0 +1,72 @@
+"""Ingest benchmark: messages decoded into columns per second, against the ``mcap`` library's
+own stream reader iterating the same files (raw records, no JSON decoding).
+
+Both sides read every file from disk, decompress its chunks and visit every message; ours also
+decodes the JSON into typed polars columns and checks it. Timings are the best of ``repeat``
+runs, which is the figure least disturbed by other load on the machine.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from mcap.records import Message
+from mcap.stream_reader import StreamReader
+
+from cachesim.trace.reader import read_episodes, trace_paths
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    files: int
+    messages: int
+    ours_s: float
+    mcap_raw_s: float
+
+    @property
+    def ours_rate(self) -> float:
+        return self.messages / self.ours_s
+
+    @property
+    def mcap_rate(self) -> float:
+        return self.messages / self.mcap_raw_s
+
+    @property
+    def ratio(self) -> float:
+        """Our rate over the raw reader's: >= 1 meets the goal."""
+        return self.ours_rate / self.mcap_rate
+
+
+def _raw(paths: Sequence[Path]) -> int:
+    n = 0
+    for p in paths:
+        with open(p, "rb") as f:
+            for rec in StreamReader(f).records:
+                if isinstance(rec, Message):
+                    n += 1
+    return n
+
+
+def _ours(paths: Sequence[Path]) -> int:
+    n = 0
+    for ep in read_episodes(paths):
+        n += ep.decisions.height + ep.llm_calls.height + ep.events.height
+    return n
+
+
+def ingest(paths, repeat: int = 5) -> IngestResult:
+    """Time both readers over the same trace files (or directories)."""
+    files = trace_paths(paths)
+    best = {"ours": float("inf"), "raw": float("inf")}
+    counts = {}
+    for _ in range(repeat):
+        for name, fn in (("raw", _raw), ("ours", _ours)):
+            t = time.perf_counter()
+            counts[name] = fn(files)
+            best[name] = min(best[name], time.perf_counter() - t)
+    if counts["raw"] != counts["ours"]:
+        raise RuntimeError(f"readers disagree on the message count: mcap {counts['raw']}, ours {counts['ours']}")
+    return IngestResult(len(files), counts["ours"], best["ours"], best["raw"])
