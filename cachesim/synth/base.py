@@ -9,11 +9,13 @@ owns the clock, the LLM-call records and the file; a profile owns only the task.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
+from cachesim.registry import Registry
 from cachesim.trace.episode import FieldSpec
 
 
@@ -57,7 +59,13 @@ class EpisodeModel(Protocol):
 
     def plan_ended(self, agent: str, choice: PlanChoice, end_step: int) -> list[EnvEventSpec]:
         """Apply the effects of ``choice`` ending at ``end_step``; return any events it causes
-        for other agents."""
+        for other agents.
+
+        When an event cancels a running plan (an :class:`EnvEventSpec` naming that agent, at a
+        step before the plan's end), the generator calls this with a copy of the choice whose
+        ``outcome`` is ``"canceled"`` and whose ``duration`` is cut to the event's step; the
+        model must then apply no effect of the plan (or only its partial ones). Events must not
+        be dated before ``end_step``."""
         ...
 
     @property
@@ -89,7 +97,7 @@ class BenchmarkProfile:
     metadata_fields: tuple[FieldSpec, ...]
     subgoals_total: int
     latency_family: str
-    new_episode: "EpisodeFactory"
+    new_episode: EpisodeFactory
     success_rule: str = "all"
     published_bigrams: tuple[str, ...] = field(default_factory=tuple)
     calibration: str = ""
@@ -97,3 +105,11 @@ class BenchmarkProfile:
 
 class EpisodeFactory(Protocol):
     def __call__(self, rng: np.random.Generator, waste_rate: float) -> EpisodeModel: ...
+
+
+ProfileFactory = Callable[[], BenchmarkProfile]
+
+PROFILES: Registry[ProfileFactory] = Registry("benchmark profile")
+"""Benchmark name -> factory of its profile. A profile module registers itself with one
+decorated factory, ``@PROFILES.register("tdw-mat") def tdw_mat() -> BenchmarkProfile: ...``;
+:mod:`cachesim.synth` imports the profile modules and re-exports this registry."""

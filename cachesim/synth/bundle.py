@@ -1,0 +1,74 @@
+"""The bundled example corpus: ``python -m cachesim.synth.bundle DIR`` (``make traces``).
+
+For every registered benchmark and each planner model the paper compares, a few evaluation
+episodes in ``DIR/<benchmark>/<model>/`` and the training episodes the paper prefills the cache
+from in ``DIR/<benchmark>/<model>/train/`` (4 / 2 / 1 / 4 for TDW-MAT / COOK / GAME /
+BEHAVIOR-1K). Seed 0; rerunning rewrites the same bytes, and removes ``.mcap`` files in those
+folders that the bundle no longer holds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cachesim.synth import benchmark_names
+from cachesim.synth.generator import generate
+
+BUNDLE_MODELS: tuple[str, ...] = ("gpt-5", "gpt-5-mini", "gpt-5-nano")
+TRAIN_EPISODES: dict[str, int] = {"tdw-mat": 4, "tdw-cook": 2, "tdw-game": 1, "behavior-1k": 4}
+"""Prefill episodes per benchmark, as in the paper."""
+
+
+@dataclass(frozen=True)
+class BundleConfig:
+    """What the bundle holds; the defaults are the shipped corpus."""
+
+    eval_episodes: int = 5
+    seed: int = 0
+    models: tuple[str, ...] = BUNDLE_MODELS
+    train_episodes: dict[str, int] = field(default_factory=lambda: dict(TRAIN_EPISODES))
+    default_train_episodes: int = 2
+
+
+def build_bundle(out_dir: str | Path, cfg: BundleConfig | None = None,
+                 benchmarks: Sequence[str] | None = None) -> list[Path]:
+    """Write the corpus under ``out_dir`` for ``benchmarks`` (default: every registered one)."""
+    cfg = cfg or BundleConfig()
+    root = Path(out_dir)
+    written: list[Path] = []
+    for bench in benchmarks or benchmark_names():
+        n_train = cfg.train_episodes.get(bench, cfg.default_train_episodes)
+        for model in cfg.models:
+            folder = root / bench / model
+            paths = generate(bench, model, cfg.eval_episodes, cfg.seed, folder, train_episodes=n_train)
+            keep = set(paths)
+            for sub in (folder, folder / "train"):
+                for stale in sub.glob("*.mcap"):
+                    if stale not in keep:
+                        stale.unlink()
+            written += paths
+    return written
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cachesim.synth.bundle", description=__doc__.splitlines()[0])
+    parser.add_argument("out", type=Path, metavar="DIR", help="corpus root (the repository's traces/)")
+    parser.add_argument("--benchmark", action="append", metavar="NAME",
+                        help="only this benchmark (repeatable; default: all registered)")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    paths = build_bundle(args.out, benchmarks=args.benchmark)
+    size = sum(p.stat().st_size for p in paths)
+    benches = sorted({p.relative_to(args.out).parts[0] for p in paths})
+    print(f"wrote {len(paths)} episodes ({size / 1e6:.1f} MB) of {', '.join(benches)} to {args.out} "
+          f"in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,464 @@
+"""Generate synthetic episodes by driving a benchmark profile's task model.
+
+The recorded runs the paper measured are *synchronous* planners: an agent whose plan ends calls
+the LLM at that step and the environment pauses until the answer arrives. A generated episode
+therefore has two clocks. The *environment clock* is the step (frame) count: plans start and end
+at steps, and the step budget is counted in them. The *wall clock* (each message's MCAP
+``log_time``) is ``step * seconds_per_step`` plus the cumulative LLM wait so far, because in the
+recorded loop no environment time passes while an agent waits for its plan. Calls are
+serialised: two agents deciding at the same step wait one after the other, in agent order.
+
+Scheduling is event-driven: the agent whose plan ends first decides next (ties broken by agent
+order); the episode stops at the step budget or when the task is done. Every decision gets one
+LLM call, with latency and token counts drawn from the planner preset
+(:mod:`cachesim.llm_models`) for the profile's latency family.
+
+Randomness: each episode has its own generators, derived with :class:`numpy.random.SeedSequence`
+from ``(seed, split, episode index, benchmark)``, so episode *k* is the same whatever the number
+of episodes asked for, training episodes (split ``train``) never share a stream with evaluation
+ones, and the task and the LLM draws use separate child streams (the same seed gives every planner
+model the same scenes).
+
+This module also holds the calibration measures: plan-type 2-gram counts of generated episodes
+(consecutive duplicate types dropped, as the paper's artifact does) and the distance between two
+sets of successor distributions.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import zlib
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cachesim.errors import CachesimError, ConfigError
+from cachesim.llm_models import ModelPreset, get_model
+from cachesim.synth.base import BenchmarkProfile, EpisodeModel, PlanChoice
+from cachesim.trace.episode import OUTCOMES, Agent, EpisodeInfo
+from cachesim.trace.writer import TraceWriter
+
+GENERATOR_NAME = "cachesim.synth"
+GENERATOR_VERSION = "1.0"
+"""Bump when the same seed would produce different episodes (any change to a profile's task
+model or to this module's draws)."""
+
+SPLITS: dict[str, int] = {"eval": 0, "train": 1}
+"""Episode splits and the seed-stream key of each; ``train`` episodes are for cache prefill."""
+
+_MAX_SAME_STEP = 64
+"""Decisions one agent may make at one step before a profile is declared stuck."""
+
+
+@dataclass(frozen=True)
+class SimDecision:
+    """One decision as written to ``/decisions/<agent>``; ``time_s`` is its wall-clock time
+    (when the plan starts, after its LLM call answered)."""
+
+    agent: str
+    index: int
+    step: int
+    end_step: int
+    plan: str
+    plan_type: str
+    metadata: dict[str, int | bool]
+    outcome: str
+    subgoals_completed: int
+    available: tuple[str, ...] | None
+    time_s: float
+
+
+@dataclass(frozen=True)
+class SimCall:
+    """One LLM call; ``time_s`` is when it was issued, ``decision`` the index it produced."""
+
+    agent: str
+    step: int
+    latency_s: float
+    input_tokens: int
+    output_tokens: int
+    plan: str
+    plan_type: str
+    decision: int
+    time_s: float
+
+
+@dataclass(frozen=True)
+class SimEvent:
+    """One environment event, at ``step`` and wall-clock ``time_s``."""
+
+    step: int
+    kind: str
+    agent: str | None
+    plan_type: str | None
+    detail: str | None
+    time_s: float
+
+
+@dataclass(frozen=True)
+class SimEpisode:
+    """One generated episode, in memory: its record and its three message streams."""
+
+    info: EpisodeInfo
+    decisions: tuple[SimDecision, ...]
+    calls: tuple[SimCall, ...]
+    events: tuple[SimEvent, ...]
+    end_step: int
+
+    def plan_types(self, agent: str) -> list[str]:
+        """The plan types ``agent`` executed, in order."""
+        return [d.plan_type for d in self.decisions if d.agent == agent]
+
+
+def episode_id(benchmark: str, model: str, seed: int, index: int, split: str = "eval") -> str:
+    """Stable id of a generated episode, e.g. ``tdw-mat-gpt-5-s0-e003`` (``t003`` for train)."""
+    _check_split(split)
+    return f"{benchmark}-{model}-s{seed}-{'e' if split == 'eval' else 't'}{index:03d}"
+
+
+def episode_seed(benchmark: str, seed: int, index: int, split: str = "eval") -> np.random.SeedSequence:
+    """The seed sequence of one episode; its two children drive the task and the LLM draws."""
+    _check_split(split)
+    if seed < 0 or index < 0:
+        raise ConfigError(f"seed and episode index must be >= 0; got seed={seed!r}, index={index!r}")
+    return np.random.SeedSequence([seed, SPLITS[split], index, zlib.crc32(benchmark.encode())])
+
+
+def _check_split(split: str) -> None:
+    if split not in SPLITS:
+        raise ConfigError(f"split must be one of {sorted(SPLITS)}; got {split!r}")
+
+
+class _Clock:
+    """Step time plus the cumulative LLM wait of a synchronous planner."""
+
+    def __init__(self, seconds_per_step: float) -> None:
+        self.seconds_per_step = seconds_per_step
+        self.wait_s = 0.0
+
+    def at(self, step: int) -> float:
+        return step * self.seconds_per_step + self.wait_s
+
+
+@dataclass
+class _Running:
+    choice: PlanChoice
+    start: int
+    end: int
+    index: int
+    version: int
+    time_s: float
+
+
+class _Run:
+    """The event loop of one episode. One heap key ``(step, priority, seq)`` orders everything:
+    at the same step, events (priority 0) come before plan ends (priority 1 + agent index)."""
+
+    def __init__(self, profile: BenchmarkProfile, preset: ModelPreset, episode: EpisodeModel,
+                 llm_rng: np.random.Generator) -> None:
+        self.profile = profile
+        self.episode = episode
+        self.rng = llm_rng
+        self.agents = [a for a, _ in profile.agents]
+        self.agent_order = {a: i for i, a in enumerate(self.agents)}
+        self.clock = _Clock(profile.seconds_per_step)
+        self.running: dict[str, _Running] = {}
+        self.next_index = dict.fromkeys(self.agents, 0)
+        self.same_step: dict[str, tuple[int, int]] = {}
+        self.heap: list[tuple[int, int, int, Any]] = []
+        self.seq = 0
+        self.decisions: list[SimDecision] = []
+        self.calls: list[SimCall] = []
+        self.events: list[SimEvent] = []
+        self.end_step = profile.step_budget
+        self.latency = preset.latency[profile.latency_family]
+        self.tokens_in = preset.input_tokens[profile.latency_family]
+        self.tokens_out = preset.output_tokens
+
+    def push(self, step: int, priority: int, item: Any) -> None:
+        heapq.heappush(self.heap, (step, priority, self.seq, item))
+        self.seq += 1
+
+    def play(self) -> None:
+        budget = self.profile.step_budget
+        for agent in self.agents:
+            self.decide(agent, 0)
+        while self.heap:
+            step, _, _, item = heapq.heappop(self.heap)
+            if step > budget:
+                break
+            if not isinstance(item, tuple):
+                self.apply_event(item, step)
+                continue
+            agent, version = item
+            run = self.running.get(agent)
+            if run is None or run.version != version:
+                continue
+            self.end(agent, step)
+            if self.episode.done:
+                self.end_step = step
+                break
+            if step < budget:
+                self.decide(agent, step)
+        for agent in list(self.running):
+            run = self.running.pop(agent)
+            self.record(agent, run, min(run.end, self.end_step), "canceled", 0)
+
+    def decide(self, agent: str, step: int) -> None:
+        last_step, count = self.same_step.get(agent, (-1, 0))
+        count = count + 1 if last_step == step else 1
+        if count > _MAX_SAME_STEP:
+            raise CachesimError(
+                f"profile {self.profile.name!r}: agent {agent!r} made {count} decisions at step {step} "
+                "without time passing; a task model must give plans a duration or stop"
+            )
+        self.same_step[agent] = (step, count)
+        choice = self.episode.next_plan(agent, step)
+        if choice is None:
+            return
+        self.check_choice(agent, step, choice)
+        index = self.next_index[agent]
+        self.next_index[agent] = index + 1
+        latency = float(self.rng.lognormal(self.latency.mu, self.latency.sigma))
+        n_in = max(1, int(round(self.rng.lognormal(self.tokens_in.mu, self.tokens_in.sigma))))
+        n_out = max(1, int(round(self.rng.lognormal(self.tokens_out.mu, self.tokens_out.sigma))))
+        self.calls.append(SimCall(agent, step, latency, n_in, n_out, choice.plan, choice.plan_type, index,
+                                  self.clock.at(step)))
+        self.clock.wait_s += latency
+        run = _Running(choice, step, step + choice.duration, index, self.seq, self.clock.at(step))
+        self.running[agent] = run
+        self.push(run.end, 1 + self.agent_order[agent], (agent, run.version))
+
+    def check_choice(self, agent: str, step: int, choice: PlanChoice) -> None:
+        where = f"profile {self.profile.name!r}, agent {agent!r}, step {step}"
+        if choice.plan_type not in self.profile.plan_types:
+            raise CachesimError(f"{where}: plan type {choice.plan_type!r} is not in the profile's plan_types")
+        if choice.duration < 0:
+            raise CachesimError(f"{where}: duration must be >= 0; got {choice.duration!r}")
+        if choice.outcome not in OUTCOMES:
+            raise CachesimError(f"{where}: outcome must be one of {OUTCOMES}; got {choice.outcome!r}")
+        missing = {f.name for f in self.profile.metadata_fields} - set(choice.metadata)
+        if missing:
+            raise CachesimError(f"{where}: metadata lacks fields {sorted(missing)}")
+
+    def end(self, agent: str, step: int) -> None:
+        run = self.running.pop(agent)
+        self.record(agent, run, step, run.choice.outcome, run.choice.subgoals_completed)
+        for spec in self.episode.plan_ended(agent, run.choice, step):
+            if spec.step < step:
+                raise CachesimError(
+                    f"profile {self.profile.name!r}: event {spec.kind!r} dated step {spec.step}, "
+                    f"before the plan end ({step}) that raised it"
+                )
+            if spec.step == step:
+                self.apply_event(spec, step)
+            else:
+                self.push(spec.step, 0, spec)
+
+    def apply_event(self, spec: Any, step: int) -> None:
+        """Record an event; one aimed at an agent cancels its running plan (of ``plan_type``,
+        if given) when that plan is still running at ``step``."""
+        self.events.append(SimEvent(step, spec.kind, spec.agent, spec.plan_type, spec.detail, self.clock.at(step)))
+        target = self.running.get(spec.agent) if spec.agent is not None else None
+        if target is None or not (target.start <= step < target.end):
+            return
+        if spec.plan_type is not None and spec.plan_type != target.choice.plan_type:
+            return
+        cut = replace(target.choice, outcome="canceled", duration=step - target.start, subgoals_completed=0)
+        self.running[spec.agent] = replace(target, choice=cut, end=step, version=self.seq)
+        self.push(step, 1 + self.agent_order[spec.agent], (spec.agent, self.seq))
+
+    def record(self, agent: str, run: _Running, end_step: int, outcome: str, subgoals: int) -> None:
+        c = run.choice
+        self.decisions.append(SimDecision(
+            agent, run.index, run.start, end_step, c.plan, c.plan_type, dict(c.metadata), outcome,
+            subgoals if outcome == "completed" else 0, c.available, run.time_s,
+        ))
+
+
+def simulate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: int, episode_index: int,
+                     split: str = "eval") -> SimEpisode:
+    """Generate one episode in memory (no file); deterministic in its arguments."""
+    preset = get_model(model) if isinstance(model, str) else model
+    if profile.latency_family not in preset.latency:
+        raise ConfigError(f"model {preset.name!r} has no latency for family {profile.latency_family!r}")
+    task_ss, llm_ss = episode_seed(profile.name, seed, episode_index, split).spawn(2)
+    episode = profile.new_episode(np.random.default_rng(task_ss), preset.waste_rate)
+    run = _Run(profile, preset, episode, np.random.default_rng(llm_ss))
+    run.play()
+    info = EpisodeInfo(
+        benchmark=profile.name,
+        episode_id=episode_id(profile.name, preset.name, seed, episode_index, split),
+        planner_model=preset.name,
+        agents=tuple(Agent(a, r) for a, r in profile.agents),
+        step_budget=profile.step_budget,
+        seconds_per_step=profile.seconds_per_step,
+        plan_types=profile.plan_types,
+        metadata_fields=profile.metadata_fields,
+        success=bool(episode.done),
+        subgoals_done=int(episode.subgoals_done),
+        subgoals_total=profile.subgoals_total,
+        provenance={
+            "generator": GENERATOR_NAME, "generator_version": GENERATOR_VERSION, "seed": int(seed),
+            "episode_index": int(episode_index), "split": split, "profile": profile.name,
+            "model": preset.name, "waste_rate": preset.waste_rate, "success_rule": profile.success_rule,
+            "calibration": profile.calibration,
+        },
+    )
+    decisions = tuple(sorted(run.decisions, key=lambda d: (run.agent_order[d.agent], d.index)))
+    return SimEpisode(info, decisions, tuple(run.calls), tuple(run.events), run.end_step)
+
+
+def write_episode(sim: SimEpisode, path: str | Path) -> Path:
+    """Write a generated episode to one MCAP file, messages in wall-clock order."""
+    records: list[tuple[float, int, int, int, str, Any]] = []
+    order = {a.id: i for i, a in enumerate(sim.info.agents)}
+    for d in sim.decisions:
+        records.append((d.time_s, 1, order[d.agent], d.index, "decision", d))
+    for c in sim.calls:
+        records.append((c.time_s, 0, order[c.agent], c.decision, "call", c))
+    for i, e in enumerate(sim.events):
+        records.append((e.time_s, 2, 0, i, "event", e))
+    records.sort(key=lambda r: r[:4])
+    with TraceWriter(path, sim.info) as w:
+        for *_, kind, r in records:
+            if kind == "decision":
+                w.decision(r.agent, step=r.step, end_step=r.end_step, plan=r.plan, plan_type=r.plan_type,
+                           metadata=r.metadata, outcome=r.outcome, subgoals_completed=r.subgoals_completed,
+                           available=list(r.available) if r.available is not None else None, time_s=r.time_s)
+            elif kind == "call":
+                w.llm_call(r.agent, step=r.step, latency_s=r.latency_s, input_tokens=r.input_tokens,
+                           output_tokens=r.output_tokens, model=sim.info.planner_model, plan=r.plan,
+                           plan_type=r.plan_type, decision=r.decision, time_s=r.time_s)
+            else:
+                w.event(step=r.step, kind=r.kind, agent=r.agent, plan_type=r.plan_type, detail=r.detail,
+                        time_s=r.time_s)
+        w.finish(success=sim.info.success, subgoals_done=sim.info.subgoals_done,
+                 subgoals_total=sim.info.subgoals_total, end_step=sim.end_step)
+    return Path(path)
+
+
+def generate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: int, episode_index: int,
+                     out_dir: str | Path, split: str = "eval") -> Path:
+    """Generate one episode and write it to ``out_dir/<episode id>.mcap``; returns the path."""
+    sim = simulate_episode(profile, model, seed, episode_index, split)
+    return write_episode(sim, Path(out_dir) / f"{sim.info.episode_id}.mcap")
+
+
+def generate(profile_name: str, model: str, episodes: int, seed: int, out_dir: str | Path,
+             train_episodes: int = 0) -> list[Path]:
+    """Generate ``episodes`` evaluation episodes into ``out_dir`` and ``train_episodes`` training
+    episodes (for cache prefill, from a disjoint seed stream) into ``out_dir/train``."""
+    from cachesim.synth import get_profile
+
+    if episodes < 0 or train_episodes < 0:
+        raise ConfigError(f"episode counts must be >= 0; got episodes={episodes!r}, train_episodes={train_episodes!r}")
+    profile = get_profile(profile_name)
+    preset = get_model(model)
+    out = Path(out_dir)
+    paths = [generate_episode(profile, preset, seed, k, out, "eval") for k in range(episodes)]
+    paths += [generate_episode(profile, preset, seed, k, out / "train", "train") for k in range(train_episodes)]
+    return paths
+
+
+# -- calibration measures ----------------------------------------------------------------------
+
+Bigrams = dict[str, dict[str, int]]
+"""Counts of plan-type transitions: ``{from type: {next type: count}}``."""
+
+
+def dedup(types: Iterable[str]) -> list[str]:
+    """Drop consecutive duplicate plan types (the artifact's 'No Consecutive Duplicates')."""
+    out: list[str] = []
+    for t in types:
+        if not out or out[-1] != t:
+            out.append(t)
+    return out
+
+
+def plan_bigrams(sequences: Iterable[Sequence[str]]) -> Bigrams:
+    """2-gram counts over per-agent plan-type sequences, consecutive duplicates dropped first."""
+    counts: Bigrams = {}
+    for seq in sequences:
+        s = dedup(seq)
+        for a, b in zip(s, s[1:], strict=False):
+            row = counts.setdefault(a, {})
+            row[b] = row.get(b, 0) + 1
+    return counts
+
+
+def episode_bigrams(episodes: Iterable[SimEpisode]) -> Bigrams:
+    """2-gram counts of generated episodes, one sequence per agent per episode."""
+    return plan_bigrams(ep.plan_types(a.id) for ep in episodes for a in ep.info.agents)
+
+
+def successor_distance(generated: Mapping[str, Mapping[str, int]], reference: Mapping[str, Mapping[str, int]]
+                       ) -> tuple[float, float, dict[str, float]]:
+    """How far generated successor distributions are from reference ones.
+
+    For each from-type of the reference, the total variation distance between its successor
+    distribution and the generated one (1.0 when the generated episodes never leave that type).
+    Returns ``(weighted, worst, per_type)``: the mean weighted by the reference's transition
+    counts, the maximum, and the per-type distances.
+    """
+    per: dict[str, float] = {}
+    total = sum(sum(r.values()) for r in reference.values())
+    if total == 0:
+        raise ConfigError("reference bigrams are empty")
+    weighted = 0.0
+    for frm, ref_row in reference.items():
+        n_ref = sum(ref_row.values())
+        gen_row = generated.get(frm, {})
+        n_gen = sum(gen_row.values())
+        if n_ref == 0:
+            continue
+        if n_gen == 0:
+            tv = 1.0
+        else:
+            keys = set(ref_row) | set(gen_row)
+            tv = 0.5 * sum(abs(ref_row.get(k, 0) / n_ref - gen_row.get(k, 0) / n_gen) for k in keys)
+        per[frm] = tv
+        weighted += tv * n_ref / total
+    return weighted, max(per.values()), per
+
+
+def fit_successor_weights(make_profile: Callable[[dict[str, dict[str, float]]], BenchmarkProfile], reference: Mapping[str, Mapping[str, int]],
+                          weights: Mapping[str, Mapping[str, float]], *, rounds: int, episodes: int,
+                          seed: int, model: str = "gpt-5", step: float = 0.8
+                          ) -> tuple[dict[str, dict[str, float]], float]:
+    """Tune a profile's successor preference table to a reference 2-gram table.
+
+    ``make_profile(weights)`` builds the profile from a table ``{last type: {next type: w}}``.
+    Each round generates ``episodes`` episodes and multiplies every non-self weight by
+    ``(reference share / generated share) ** step`` (iterative proportional fitting; self
+    weights are left as given, since dropping consecutive duplicates hides them). Returns the
+    table with the smallest weighted distance seen and that distance.
+    """
+    current = {a: dict(row) for a, row in weights.items()}
+    best, best_d = current, math.inf
+    for _ in range(rounds + 1):
+        profile = make_profile(current)
+        gen = episode_bigrams(simulate_episode(profile, model, seed, k) for k in range(episodes))
+        d, _, _ = successor_distance(gen, reference)
+        if d < best_d:
+            best, best_d = {a: dict(r) for a, r in current.items()}, d
+        for frm, ref_row in reference.items():
+            n_ref = sum(ref_row.values())
+            gen_row = gen.get(frm, {})
+            n_gen = sum(gen_row.values())
+            if n_ref == 0 or n_gen == 0 or frm not in current:
+                continue
+            for nxt, w in current[frm].items():
+                if nxt == frm:
+                    continue
+                p_ref = ref_row.get(nxt, 0) / n_ref
+                p_gen = gen_row.get(nxt, 0) / n_gen
+                if p_gen > 0:
+                    current[frm][nxt] = w * (max(p_ref, 1e-4) / p_gen) ** step
+                elif p_ref > 0:
+                    current[frm][nxt] = w * 2.0
+    return best, best_d
