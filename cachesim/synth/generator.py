@@ -302,10 +302,11 @@ def simulate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: 
         success=bool(episode.done),
         subgoals_done=int(episode.subgoals_done),
         subgoals_total=profile.subgoals_total,
+        success_rule=profile.success_rule,
         provenance={
             "generator": GENERATOR_NAME, "generator_version": GENERATOR_VERSION, "seed": int(seed),
             "episode_index": int(episode_index), "split": split, "profile": profile.name,
-            "model": preset.name, "waste_rate": preset.waste_rate, "success_rule": profile.success_rule,
+            "model": preset.name, "waste_rate": preset.waste_rate,
             "calibration": profile.calibration,
         },
     )

@@ -21,6 +21,10 @@ event); ``failed``: the environment refused or the plan did not reach its goal."
 
 FIELD_TYPES: tuple[str, ...] = ("int", "bool")
 
+SUCCESS_RULES: tuple[str, ...] = ("all", "fraction")
+"""How an episode's success is scored: ``all``: success means every sub-goal finished (TDW-COOK,
+TDW-GAME, BEHAVIOR-1K); ``fraction``: the score is the fraction of sub-goals finished (TDW-MAT)."""
+
 META_PREFIX = "meta."
 """Metadata fields appear in :attr:`Episode.decisions` as columns ``meta.<field name>``."""
 
@@ -70,9 +74,19 @@ class EpisodeInfo:
     subgoals_total: int
     provenance: dict[str, Any] = field(default_factory=dict)
     format_version: str = "1.0"
+    success_rule: str = "all"
     totals: dict[str, int] = field(default_factory=dict)
     """Counts the writer saw (decisions, llm_calls, input_tokens, output_tokens, events), so
     that ``cachesim info`` can report them from the summary without reading messages."""
+
+    def __post_init__(self) -> None:
+        if self.success_rule not in SUCCESS_RULES:
+            raise ValueError(f"success_rule must be one of {SUCCESS_RULES}; got {self.success_rule!r}")
+
+    @property
+    def score(self) -> float:
+        """The episode's success score under its rule: 0/1, or the finished fraction."""
+        return self.subgoal_fraction if self.success_rule == "fraction" else float(self.success)
 
     @property
     def agent_ids(self) -> tuple[str, ...]:
@@ -103,6 +117,7 @@ class EpisodeInfo:
             "success": self.success,
             "subgoals_done": self.subgoals_done,
             "subgoals_total": self.subgoals_total,
+            "success_rule": self.success_rule,
             "provenance": self.provenance,
             "totals": self.totals,
         }
@@ -126,6 +141,7 @@ class EpisodeInfo:
             success=bool(d["success"]),
             subgoals_done=int(d["subgoals_done"]),
             subgoals_total=int(d["subgoals_total"]),
+            success_rule=d.get("success_rule", "all"),
             provenance=dict(d.get("provenance", {})),
             totals={k: int(v) for k, v in d.get("totals", {}).items()},
         )

@@ -82,6 +82,10 @@ EPISODE_SCHEMA: dict[str, Any] = {
         "success": {"type": "boolean"},
         "subgoals_done": _COUNT,
         "subgoals_total": _COUNT,
+        "success_rule": {
+            "enum": ["all", "fraction"],
+            "description": "all: success means every sub-goal done; fraction: score is the finished fraction",
+        },
         "provenance": {
             "type": "object",
             "description": "Who made the trace: generator and seed, or importer and source file.",
