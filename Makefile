@@ -28,6 +28,9 @@ lint: $(STAMP)
 traces: $(STAMP)
 	$(PY) -m cachesim.synth.bundle $(TRACES)
 
+figures: $(STAMP)
+	$(PY) -m analysis.figures figures/
+
 bench: $(STAMP)
 	$(PY) -m cachesim.bench
 
