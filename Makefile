@@ -17,7 +17,10 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/cachesim info $(TRACES)
+	@for b in tdw-mat tdw-cook tdw-game behavior-1k; do \
+	  echo "== $$b (gpt-5, warm start from $(TRACES)/$$b/gpt-5/train, lognormal delays)"; \
+	  $(VENV)/bin/cachesim replay $(TRACES)/$$b/gpt-5 --prefill $(TRACES)/$$b/gpt-5/train --delay lognormal || exit 1; \
+	done
 
 test: $(STAMP)
 	$(PY) -m pytest -q

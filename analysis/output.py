@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -37,6 +38,18 @@ STYLE = {
     "svg.hashsalt": "cachesim",
     "path.simplify": False,
 }
+
+
+def styled(recipe: Callable[..., Figure]) -> Callable[..., Figure]:
+    """Run a figure recipe inside the house style, so that every text it adds (titles, labels,
+    annotations, legends) gets the style's sizes, not only what :func:`new_figure` creates."""
+
+    @functools.wraps(recipe)
+    def wrapper(*args, **kwargs):
+        with plt.rc_context(STYLE):
+            return recipe(*args, **kwargs)
+
+    return wrapper
 
 
 def new_figure(width: float = 6.0, height: float = 3.2, ncols: int = 1, nrows: int = 1, **kw):
@@ -96,7 +109,10 @@ def _fmt(v, float_fmt: str) -> str:
     if v is None:
         return "-"
     if isinstance(v, float):
-        return float_fmt.format(v)
+        if v != v:
+            return "-"
+        text = float_fmt.format(v)
+        return f"{v:.0f}" if "e+" in text else text
     return str(v)
 
 
@@ -111,12 +127,64 @@ def save_table(df: pl.DataFrame, out_dir: str | os.PathLike[str], name: str, cap
     return [md, tex]
 
 
-def bar_groups(ax, labels: Sequence[str], series: dict[str, Sequence[float]], *, width: float = 0.8) -> None:
-    """Grouped bars: one group per label, one bar per series, colour and hatch per series."""
+def bar_groups(ax, labels: Sequence[str], series: dict[str, Sequence[float]], *, width: float = 0.8,
+               mark_empty: bool = True) -> None:
+    """Grouped bars: one group per label, one bar per series, colour and hatch per series.
+
+    ``mark_empty`` writes ``0`` over a bar of height zero and ``n/a`` where the value is NaN, so
+    that a zero is not read as a missing bar."""
     n = len(series)
     w = width / max(n, 1)
     for k, (name, values) in enumerate(series.items()):
         xs = [i - width / 2 + w * (k + 0.5) for i in range(len(labels))]
         ax.bar(xs, values, w, label=name, color=COLORS[k % len(COLORS)], hatch=HATCHES[k % len(HATCHES)],
                edgecolor="white" if k == 0 else "#1b1b1b", linewidth=0.5)
+        if mark_empty:
+            for x, v in zip(xs, values, strict=True):
+                if v != v or v == 0:
+                    ax.annotate("n/a" if v != v else "0", xy=(x, 0), xytext=(0, 2), textcoords="offset points",
+                                ha="center", va="bottom", fontsize=6)
     ax.set_xticks(range(len(labels)), labels)
+
+
+def nested_xticks(ax, groups: Sequence[tuple[str, Sequence[str]]], *, gap: float = 0.6) -> list[list[float]]:
+    """Lay out one bar per (group, member) along x, members labelled under their bar and groups
+    under their members; returns the x position of every member, group by group."""
+    xs: list[list[float]] = []
+    x = 0.0
+    ticks: list[float] = []
+    labels: list[str] = []
+    for _, members in groups:
+        pos = [x + i for i in range(len(members))]
+        xs.append(pos)
+        ticks += pos
+        labels += list(members)
+        x = (pos[-1] if pos else x) + 1 + gap
+    ax.set_xticks(ticks, labels, rotation=0)
+    for (name, _), pos in zip(groups, xs, strict=True):
+        if pos:
+            ax.annotate(name, xy=((pos[0] + pos[-1]) / 2, 0), xycoords=("data", "axes fraction"),
+                        xytext=(0, -24), textcoords="offset points", ha="center", va="top", fontweight="bold")
+    ax.set_xlim(-0.6, x - gap - 0.4)
+    return xs
+
+
+def save_json(obj: object, out_dir: str | os.PathLike[str], name: str) -> Path:
+    """Write ``name.json`` under ``out_dir`` (atomically, keys sorted, indented)."""
+    import json
+
+    p = Path(out_dir) / f"{name}.json"
+    _atomic_write(p, lambda tmp: Path(tmp).write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n"))
+    return p
+
+
+def show(fig: Figure, out_dir: str | os.PathLike[str], name: str):
+    """Save ``fig`` (:func:`save_figure`) and return the PNG as an IPython image, so that a
+    notebook cell shows exactly the file that was written (the Agg backend draws nothing on
+    screen); returns the paths outside IPython."""
+    paths = save_figure(fig, out_dir, name)
+    try:
+        from IPython.display import Image
+    except ImportError:
+        return paths
+    return Image(filename=str(paths[0]))

@@ -9,7 +9,7 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 from cachesim.errors import CachesimError, ConfigError, TraceError, UnsupportedVersionError
-from cachesim.trace import (
+from cachesim.trace import (  # noqa: I001 - the trace layer first; replay builds on it
     Agent,
     Episode,
     EpisodeInfo,
@@ -18,6 +18,7 @@ from cachesim.trace import (
     read_episode,
     read_episodes,
 )
+from cachesim.replay import Result, replay
 
 __all__ = [
     "Agent",
@@ -26,10 +27,12 @@ __all__ = [
     "Episode",
     "EpisodeInfo",
     "FieldSpec",
+    "Result",
     "TraceError",
     "TraceWriter",
     "UnsupportedVersionError",
     "__version__",
     "read_episode",
     "read_episodes",
+    "replay",
 ]

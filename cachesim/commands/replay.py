@@ -1,0 +1,149 @@
+"""``cachesim replay TRACES... --strategy sync,parallel,speculative,agenticcache``: Table 2.
+
+Replays every trace with each strategy and prints one row per strategy (success rate, wall-clock
+latency in hours, tokens, cost, cache hit rate), or with ``--json`` one JSON object with a
+``schema_version`` and, under ``strategies``, each strategy's aggregates and resolved
+configuration. The same arguments and seed print the same bytes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+import polars as pl
+
+from cachesim.engine.sim import BLOCKING_MODES, EngineConfig
+from cachesim.errors import ConfigError
+from cachesim.metrics import AGGREGATE_KEYS
+from cachesim.pricing import PriceTable
+from cachesim.trace import read_episodes, trace_paths
+
+SCHEMA_VERSION = 1
+DEFAULT_STRATEGIES = "sync,parallel,speculative,agenticcache"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "replay", help="replay traces through planning strategies and print the Table 2 comparison",
+        description="Replay recorded episodes through planning strategies (sync, parallel, speculative, "
+                    "agenticcache, or a registered plug-in) with a simulated LLM delay model, and compare "
+                    "success rate, wall-clock latency, tokens, cost and cache hit rate.")
+    p.add_argument("traces", nargs="+", metavar="TRACES", help="trace files, or directories searched for *.mcap")
+    p.add_argument("--strategy", default=DEFAULT_STRATEGIES,
+                   help=f"comma-separated strategy names (default: {DEFAULT_STRATEGIES})")
+    p.add_argument("--policy", default=None,
+                   help="policy spec for strategies that use one, e.g. 'agenticcache:order=3;capacity=20' "
+                        "(options separated by ';'), or 'oracle' (default: the strategy's own)")
+    p.add_argument("--prefill", nargs="+", default=None, metavar="TRAIN",
+                   help="warm-start the cache from training traces (files or directories) or prefill JSON files; "
+                        "training traces found under TRACES are not replayed (default: cold start)")
+    p.add_argument("--delay", default="recorded",
+                   help="LLM delay model spec: recorded, constant[:seconds=S], lognormal, ttft+tpot, empirical, "
+                        "queue:base=MODEL,slots=K|rpm=R (default: recorded)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default: 0)")
+    p.add_argument("--set", dest="options", action="append", default=[], metavar="STRATEGY.KEY=VALUE",
+                   help="a strategy option, e.g. agenticcache.updates=false or speculative.depth=2 (repeatable)")
+    p.add_argument("--blocking", choices=BLOCKING_MODES, default=EngineConfig().blocking,
+                   help="world: a blocking LLM wait pauses the environment for every agent (the recorded "
+                        "synchronous loop); agent: only the waiting agent idles (default: %(default)s)")
+    p.add_argument("--undo-steps", type=int, default=0, help="steps spent undoing a wrong plan (default: 0)")
+    p.add_argument("--model", default=None, help="planner model queried (default: each trace's own)")
+    p.add_argument("--prices", default=None, metavar="FILE", help="JSON {model: [usd_in_per_1M, usd_out_per_1M]} added to the defaults")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--events", default=None, metavar="OUT.parquet", help="write the per-decision event log of every strategy")
+    p.set_defaults(func=run)
+
+
+def _options(items: list[str], strategies: list[str]) -> dict[str, dict[str, str]]:
+    out: dict[str, dict[str, str]] = {s: {} for s in strategies}
+    for item in items:
+        key, eq, value = item.partition("=")
+        name, dot, opt = key.partition(".")
+        if not eq or not dot or not opt:
+            raise ConfigError(f"--set expects STRATEGY.KEY=VALUE; got {item!r}")
+        if name not in out:
+            raise ConfigError(f"--set {item!r}: strategy {name!r} is not among --strategy ({', '.join(strategies)})")
+        out[name][opt.strip()] = value.strip()
+    return out
+
+
+def _spec(name: str, opts: dict[str, str]) -> str:
+    return name if not opts else name + ":" + ",".join(f"{k}={v}" for k, v in opts.items())
+
+
+def table2(rows: dict[str, dict[str, Any]], has_cache: dict[str, bool]) -> str:
+    head = ("strategy", "SR", "latency h", "tokens", "in", "out", "cost $", "calls", "hit rate", "wrong", "misses")
+    body = []
+    for name, t in rows.items():
+        body.append((
+            name, f"{t['success_rate']:.3f}", f"{t['latency_s'] / 3600:.2f}",
+            f"{t['input_tokens'] + t['output_tokens']:,}", f"{t['input_tokens']:,}", f"{t['output_tokens']:,}",
+            f"{t['cost_usd']:.2f}", f"{t['llm_calls']:,}",
+            f"{t['hit_rate']:.3f}" if has_cache[name] else "-",
+            f"{t['wrong_hits']:,}" if has_cache[name] else "-", f"{t['misses']:,}",
+        ))
+    widths = [max(len(r[k]) for r in [head, *body]) for k in range(len(head))]
+
+    def fmt(r: tuple[str, ...]) -> str:
+        return "  ".join(c.ljust(w) if k == 0 else c.rjust(w) for k, (c, w) in enumerate(zip(r, widths, strict=True)))
+
+    return "\n".join([fmt(head), *map(fmt, body)])
+
+
+def run(args: argparse.Namespace) -> int:
+    from cachesim.replay import replay
+    from cachesim.strategies import STRATEGIES
+
+    names = [s.strip() for s in args.strategy.split(",") if s.strip()]
+    if not names:
+        raise ConfigError("--strategy: give at least one strategy name")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"--strategy names must be distinct; got {args.strategy!r}")
+    for n in names:
+        STRATEGIES.get(n)
+    opts = _options(args.options, names)
+    paths = trace_paths(args.traces)
+    if args.prefill:
+        train = {p.resolve() for p in trace_paths([x for x in args.prefill if not str(x).lower().endswith(".json")])}
+        paths = [p for p in paths if p.resolve() not in train]
+    episodes = list(read_episodes(paths))
+    if not episodes:
+        raise ConfigError(f"no trace (*.mcap) found in {', '.join(args.traces)}")
+    prices = PriceTable.load(args.prices) if args.prices else None
+    engine = EngineConfig(blocking=args.blocking, undo_steps=args.undo_steps)
+    policy = args.policy.replace(";", ",") if args.policy else None
+    results = {}
+    for n in names:
+        cfg_cls = STRATEGIES.get(n)
+        uses_policy = getattr(cfg_cls, "uses_policy", False)
+        results[n] = replay(
+            episodes, strategy=_spec(n, opts[n]), policy=policy if uses_policy else None, delay=args.delay,
+            seed=args.seed, prefill=args.prefill if uses_policy else None, engine=engine, prices=prices,
+            target_model=args.model, record_events=bool(args.events),
+        )
+    if args.events:
+        frames = [r.events.with_columns(pl.lit(n).alias("strategy")).select("strategy", *r.events.columns)
+                  for n, r in results.items() if r.events.height]
+        (pl.concat(frames) if frames else pl.DataFrame()).write_parquet(args.events)
+    totals = {n: r.totals for n, r in results.items()}
+    if args.json:
+        doc = {
+            "schema_version": SCHEMA_VERSION,
+            "traces": list(args.traces),
+            "episodes": len(episodes),
+            "seed": args.seed,
+            "delay": args.delay,
+            "blocking": args.blocking,
+            "keys": list(AGGREGATE_KEYS),
+            "strategies": {n: r.to_json() for n, r in results.items()},
+        }
+        json.dump(doc, sys.stdout, sort_keys=True, indent=2, allow_nan=False)
+        sys.stdout.write("\n")
+        return 0
+    has_cache = {n: bool(results[n].config.get("policy")) for n in names}
+    print(f"{len(episodes)} episodes, delay {args.delay}, blocking {args.blocking}, seed {args.seed}")
+    print(table2(totals, has_cache))
+    return 0

@@ -1,0 +1,246 @@
+"""The reference run of one episode as flat integer lists: what the replay hot loop reads.
+
+:class:`EpisodeData` is built once per episode from an :class:`~cachesim.trace.Episode` (its
+polars frames are read column by column, never row by row) and then shared by the engine, the
+delay models, the policies and the strategies. Rows are the episode's decisions in the trace's
+order (by agent, then step); ``row`` is the integer every layer uses to name a reference
+decision, and the row of a decision also names the task state (``meta[row]``) at it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import polars as pl
+
+from cachesim.errors import ConfigError
+from cachesim.trace.episode import Episode, EpisodeInfo
+
+US = 1_000_000
+"""Wall-clock time is kept in integer microseconds."""
+
+FRACTION_BENCHMARKS: frozenset[str] = frozenset({"tdwmat"})
+"""Benchmarks whose success is the finished fraction of sub-goals (TDW-MAT's transport rate)
+even when the trace does not say so; a trace whose episode record has ``success_rule:
+fraction`` is scored that way whatever its benchmark. Names are compared without case, ``-``
+and ``_``."""
+
+
+def benchmark_key(name: str) -> str:
+    return name.lower().replace("-", "").replace("_", "").replace(" ", "")
+
+
+def latency_family(benchmark: str) -> str:
+    """``behavior`` for BEHAVIOR-1K, else ``tdw`` (the presets' two latency families)."""
+    return "behavior" if "behavior" in benchmark.lower() else "tdw"
+
+
+@dataclass
+class EpisodeData:
+    """Integer view of one episode's reference run (see the module docstring).
+
+    Per row: ``agent_of`` (agent index), ``ptype`` (plan type id), ``start``/``end``/``dur``
+    (environment steps), ``gap`` (steps between the agent's previous plan's end, or step 0, and
+    this decision), ``subgoals`` (sub-goals the plan completed), ``avail`` (bit mask of the
+    executable plan types; all bits when the trace does not record them), and the recorded LLM
+    calls that produced the decision: ``n_calls``, ``in_tok``, ``out_tok``, ``rec_lat_us``
+    (summed over the row's calls). Calls not linked to a decision are attached to the agent's
+    decision pending at the call's step. ``event_after[row]`` says whether an environment event
+    aimed at the agent (or at every agent) happened after the decision and up to the agent's
+    next decision.
+    """
+
+    info: EpisodeInfo
+    n_rows: int
+    n_agents: int
+    n_types: int
+    agent_lo: list[int]
+    agent_hi: list[int]
+    agent_of: list[int]
+    ptype: list[int]
+    start: list[int]
+    end: list[int]
+    dur: list[int]
+    gap: list[int]
+    subgoals: list[int]
+    avail: list[int]
+    n_calls: list[int]
+    in_tok: list[int]
+    out_tok: list[int]
+    rec_lat_us: list[int]
+    event_after: list[bool]
+    meta: np.ndarray
+    type_durs: list[list[int]]
+    call_latencies_us: list[int]
+    roles: list[str]
+    sps_us: int
+    budget: int
+    family: str
+    planner_model: str
+    fallback_in: int
+    fallback_out: int
+    subgoals_ref: int
+    fraction_success: bool
+    field_sizes: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def all_types_mask(self) -> int:
+        return (1 << self.n_types) - 1
+
+    @classmethod
+    def from_episode(cls, ep: Episode) -> EpisodeData:
+        info = ep.info
+        d = ep.decisions
+        n = d.height
+        n_agents = len(info.agents)
+        n_types = len(info.plan_types)
+        if n_types > 62:
+            raise ConfigError(f"episode {info.episode_id!r}: at most 62 plan types are supported; got {n_types}")
+        agent_of = d["agent_idx"].cast(pl.Int64).to_list()
+        ptype = d["plan_type_id"].cast(pl.Int64).to_list()
+        start = d["step"].to_list()
+        end = d["end_step"].to_list()
+        index = d["index"].to_list()
+        subgoals = d["subgoals_completed"].to_list()
+        dur = [e - s for s, e in zip(start, end, strict=True)]
+
+        agent_lo = [0] * n_agents
+        agent_hi = [0] * n_agents
+        seen = [False] * n_agents
+        for r, a in enumerate(agent_of):
+            if not seen[a]:
+                agent_lo[a] = r
+                seen[a] = True
+            agent_hi[a] = r + 1
+        for a in range(n_agents):
+            if not seen[a]:
+                agent_lo[a] = agent_hi[a] = n
+        gap = [0] * n
+        for r in range(n):
+            a = agent_of[r]
+            prev_end = end[r - 1] if r > agent_lo[a] else 0
+            gap[r] = max(0, start[r] - prev_end)
+
+        type_index = {t: i for i, t in enumerate(info.plan_types)}
+        full = (1 << n_types) - 1
+        avail = [full] * n
+        for r, lst in enumerate(d["available"].to_list()):
+            if lst:
+                m = 0
+                for t in lst:
+                    i = type_index.get(t)
+                    if i is not None:
+                        m |= 1 << i
+                avail[r] = m | (1 << ptype[r])
+
+        n_calls = [0] * n
+        in_tok = [0] * n
+        out_tok = [0] * n
+        rec_lat_us = [0] * n
+        calls = ep.llm_calls
+        row_of_index: list[dict[int, int]] = [dict() for _ in range(n_agents)]
+        for r in range(n):
+            row_of_index[agent_of[r]][index[r]] = r
+        call_lat: list[int] = []
+        if calls.height:
+            c_agent = calls["agent_idx"].cast(pl.Int64).to_list()
+            c_step = calls["step"].to_list()
+            c_lat = calls["latency_s"].to_list()
+            c_in = calls["input_tokens"].to_list()
+            c_out = calls["output_tokens"].to_list()
+            c_dec = calls["decision"].to_list()
+            for a, s, lat, ti, to, dec in zip(c_agent, c_step, c_lat, c_in, c_out, c_dec, strict=True):
+                r = row_of_index[a].get(dec) if dec is not None else None
+                if r is None:
+                    r = _pending_row(start, agent_lo[a], agent_hi[a], s)
+                lat_us = int(round(lat * US))
+                call_lat.append(lat_us)
+                if r is None:
+                    continue
+                n_calls[r] += 1
+                in_tok[r] += ti
+                out_tok[r] += to
+                rec_lat_us[r] += lat_us
+
+        event_after = [False] * n
+        ev = ep.events
+        if ev.height:
+            ev_step = np.asarray(ev["step"].to_list(), dtype=np.int64)
+            ev_agent = ev["agent_idx"].to_list()
+            for a in range(n_agents):
+                lo, hi = agent_lo[a], agent_hi[a]
+                if lo == hi:
+                    continue
+                mine = np.sort(ev_step[[x is None or x == a for x in ev_agent]])
+                if mine.size == 0:
+                    continue
+                s = np.asarray(start[lo:hi], dtype=np.int64)
+                nxt = np.append(s[1:], end[hi - 1])
+                cnt = np.searchsorted(mine, nxt, side="right") - np.searchsorted(mine, s, side="right")
+                for i, c in enumerate(cnt.tolist()):
+                    event_after[lo + i] = c > 0
+
+        type_durs: list[list[int]] = [[] for _ in range(n_types)]
+        for t, du in zip(ptype, dur, strict=True):
+            type_durs[t].append(max(1, du))
+        all_durs = [max(1, du) for du in dur] or [1]
+        type_durs = [lst if lst else all_durs for lst in type_durs]
+
+        with_calls = [r for r in range(n) if n_calls[r]]
+        fallback_in = int(np.median([in_tok[r] / n_calls[r] for r in with_calls])) if with_calls else 0
+        fallback_out = int(np.median([out_tok[r] / n_calls[r] for r in with_calls])) if with_calls else 0
+
+        sps_us = int(round(info.seconds_per_step * US))
+        if sps_us <= 0:
+            raise ConfigError(f"episode {info.episode_id!r}: seconds_per_step must be >= 1e-6; got {info.seconds_per_step!r}")
+        return cls(
+            info=info, n_rows=n, n_agents=n_agents, n_types=n_types, agent_lo=agent_lo, agent_hi=agent_hi,
+            agent_of=agent_of, ptype=ptype, start=start, end=end, dur=dur, gap=gap, subgoals=subgoals,
+            avail=avail, n_calls=n_calls, in_tok=in_tok, out_tok=out_tok, rec_lat_us=rec_lat_us,
+            event_after=event_after, meta=ep.metadata_array(), type_durs=type_durs, call_latencies_us=call_lat,
+            roles=[a.role for a in info.agents], sps_us=sps_us, budget=int(info.step_budget),
+            family=latency_family(info.benchmark), planner_model=info.planner_model,
+            fallback_in=fallback_in, fallback_out=fallback_out, subgoals_ref=int(sum(subgoals)),
+            fraction_success=(getattr(info, "success_rule", "all") == "fraction"
+                              or benchmark_key(info.benchmark) in FRACTION_BENCHMARKS),
+            field_sizes={f.name: f.size_bytes for f in info.metadata_fields},
+        )
+
+
+def _pending_row(start: list[int], lo: int, hi: int, step: int) -> int | None:
+    """The agent's first decision at or after ``step`` (the one a call issued then produced),
+    or its last decision; None for an agent without decisions."""
+    if lo == hi:
+        return None
+    for r in range(lo, hi):
+        if start[r] >= step:
+            return r
+    return hi - 1
+
+
+def model_ratio(model: str, planner: str, what: str, family: str) -> float:
+    """How much larger ``model``'s preset median of ``what`` (``latency`` or ``output_tokens``)
+    is than the planner's: the scale applied to a recorded call to stand for another model."""
+    if model == planner:
+        return 1.0
+    from cachesim.llm_models import get_model
+
+    m, p = get_model(model), get_model(planner)
+    if what == "latency":
+        return m.latency[family].median / p.latency[family].median
+    return m.output_tokens.median / p.output_tokens.median
+
+
+def row_tokens(data: EpisodeData, row: int, model: str) -> tuple[int, int, int]:
+    """``(input tokens, output tokens, calls)`` of a query for ``row`` answered by ``model``:
+    the recorded calls of the row (output scaled to ``model`` by the presets when it is not the
+    planner), or one call of the episode's median tokens when the row has no recorded call."""
+    n = data.n_calls[row]
+    if n:
+        ti, to = data.in_tok[row], data.out_tok[row]
+    else:
+        ti, to, n = data.fallback_in, data.fallback_out, 1
+    if model != data.planner_model:
+        to = int(round(to * model_ratio(model, data.planner_model, "output_tokens", data.family)))
+    return ti, to, n
