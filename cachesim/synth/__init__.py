@@ -2,21 +2,16 @@
 
 :data:`PROFILES` maps a benchmark name (``tdw-mat``, ``tdw-cook``, ``tdw-game``,
 ``behavior-1k``) to the factory of its :class:`~cachesim.synth.base.BenchmarkProfile`. Each
-profile module registers itself when imported; this package imports those that are present.
+profile module registers itself when imported; a user's profile does the same with
+``@PROFILES.register("name")``.
 """
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
-
+from cachesim.synth import behavior_1k, tdw_cook, tdw_game, tdw_mat  # noqa: F401 - they register themselves
 from cachesim.synth.base import PROFILES, BenchmarkProfile
 
 PROFILE_MODULES: tuple[str, ...] = ("tdw_mat", "tdw_cook", "tdw_game", "behavior_1k")
-
-for _name in PROFILE_MODULES:
-    if importlib.util.find_spec(f"{__name__}.{_name}") is not None:
-        importlib.import_module(f"{__name__}.{_name}")
 
 
 def get_profile(name: str) -> BenchmarkProfile:
