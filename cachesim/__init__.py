@@ -9,7 +9,8 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 from cachesim.errors import CachesimError, ConfigError, TraceError, UnsupportedVersionError
-from cachesim.trace import (  # noqa: I001 - the trace layer first; replay builds on it
+from cachesim.replay import Result, replay
+from cachesim.trace import (
     Agent,
     Episode,
     EpisodeInfo,
@@ -18,7 +19,6 @@ from cachesim.trace import (  # noqa: I001 - the trace layer first; replay build
     read_episode,
     read_episodes,
 )
-from cachesim.replay import Result, replay
 
 __all__ = [
     "Agent",
