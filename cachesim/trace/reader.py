@@ -124,58 +124,110 @@ class _Source:
         return blobs, where
 
 
-def _decode_kind(group: list[_Source], kind: str) -> list[pl.DataFrame]:
-    """Decode one message kind of files that share agents, plan types and metadata fields in
-    one polars call, check it, and split it back into one frame per file."""
+_KINDS: tuple[str, ...] = ("decision", "llm_call", "event")
+
+
+def _union_schema(info: EpisodeInfo) -> dict[str, pl.DataType]:
+    """One schema for every message kind: the three share ``agent``, ``step``, ``plan`` and
+    ``plan_type``, and their other fields do not collide, so one parse decodes them all."""
+    return {**_decision_schema(info), **_LLM_SCHEMA, **_EVENT_SCHEMA}
+
+
+def _decode_group(group: list[_Source]) -> dict[str, list[pl.DataFrame]]:
+    """Decode the messages of files that share agents, plan types and metadata fields in one
+    polars call, check them, and split them back into one frame per file and kind."""
     info = group[0].info
-    schema = _decision_schema(info) if kind == "decision" else _LLM_SCHEMA if kind == "llm_call" else _EVENT_SCHEMA
     blobs: list[bytes] = []
-    counts: list[int] = []
-    for src in group:
-        ids = src.contents.topic_channels()
-        n = len(blobs)
-        for topic in src.topics(kind):
-            blobs.extend(src.contents.payloads[ids[topic]])
-        counts.append(len(blobs) - n)
-    if not blobs:
-        empty = pl.DataFrame(schema=schema)
-        return [_finish_kind(empty.with_columns(pl.lit(0, pl.UInt32).alias("_file")), kind, info)] * len(group)
+    counts: dict[str, list[int]] = {k: [] for k in _KINDS}
+    for kind in _KINDS:
+        for src in group:
+            ids = src.contents.topic_channels()
+            n = len(blobs)
+            for topic in src.topics(kind):
+                blobs.extend(src.contents.payloads[ids[topic]])
+            counts[kind].append(len(blobs) - n)
+    schema = _union_schema(info)
     try:
-        df = pl.read_ndjson(io.BytesIO(b"\n".join(blobs)), schema=schema)
+        df = pl.read_ndjson(io.BytesIO(b"\n".join(blobs)), schema=schema) if blobs else pl.DataFrame(schema=schema)
     except Exception:  # noqa: BLE001 - polars raises several kinds; the record is named below
         df = None
     if df is None or df.height != len(blobs):
-        for src in group:
-            _raise_first_bad(src, kind)
-        raise TraceError(group[0].path, kind, f"could not decode {len(blobs)} messages")
-    files = np.repeat(np.arange(len(group), dtype=np.uint32), counts)
+        for kind in _KINDS:
+            for src in group:
+                _raise_first_bad(src, kind)
+        raise TraceError(group[0].path, "messages", f"could not decode {len(blobs)} messages")
+    sizes = [sum(counts[k]) for k in _KINDS]
+    kinds = np.repeat(np.arange(3, dtype=np.uint8), sizes)
+    files = np.concatenate([np.repeat(np.arange(len(group), dtype=np.uint32), counts[k]) for k in _KINDS])
     agents = {a: i for i, a in enumerate(info.agent_ids)}
     types = {t: i for i, t in enumerate(info.plan_types)}
-    cols = [pl.Series("_file", files),
-            pl.col("agent").replace_strict(agents, default=None, return_dtype=pl.Int16).alias("agent_idx")]
-    if kind != "event":
-        cols.append(pl.col("plan_type").replace_strict(types, default=None, return_dtype=pl.Int16).alias("plan_type_id"))
-    if kind == "decision":
-        cols += [pl.col("metadata").struct.field(f.name).alias(META_PREFIX + f.name) for f in info.metadata_fields]
-    df = df.with_columns(cols)
-    checks = [pl.col(c).is_null().alias(f"missing:{c}") for c in _REQUIRED[kind]]
-    if kind != "event":
-        checks.append((pl.col("agent_idx").is_null() & pl.col("agent").is_not_null()).alias("unknown agent"))
-        checks.append((pl.col("plan_type_id").is_null() & pl.col("plan_type").is_not_null()).alias("unknown plan type"))
-    if kind == "decision":
-        checks.append(pl.col("outcome").is_in(list(OUTCOMES)).not_().alias("bad outcome"))
-    bad = df.select(pl.any_horizontal(checks).arg_max().alias("row"), pl.any_horizontal(checks).any().alias("any"))
-    if bad["any"][0]:
-        _raise_check(group, df, int(bad["row"][0]), kind, counts, checks)
-    if not _is_sorted(df, _SORT[kind]):
-        df = df.sort(_SORT[kind], maintain_order=True)
-    df = _finish_kind(df, kind, info)
-    out = []
-    offset = 0
-    for n in counts:
-        out.append(df.slice(offset, n))
-        offset += n
+    df = df.with_columns(
+        pl.Series("_kind", kinds), pl.Series("_file", files),
+        pl.col("agent").replace_strict(agents, default=None, return_dtype=pl.Int16).alias("agent_idx"),
+        pl.col("plan_type").replace_strict(types, default=None, return_dtype=pl.Int16).alias("plan_type_id"),
+        *[pl.col("metadata").struct.field(f.name).alias(META_PREFIX + f.name) for f in info.metadata_fields],
+    )
+    sizes_at = np.cumsum([0, *sizes])
+    for k, kind in enumerate(_KINDS):
+        if sizes[k] and not _passes(df.slice(int(sizes_at[k]), sizes[k]), kind):
+            checks = _checks()
+            flag = pl.any_horizontal([c for c, _ in checks])
+            row = int(df.select(flag.arg_max().alias("row"))["row"][0])
+            _raise_check(group, df, row, counts, sizes, checks)
+    out: dict[str, list[pl.DataFrame]] = {}
+    for k, kind in enumerate(_KINDS):
+        part = df.slice(int(sizes_at[k]), sizes[k])
+        if not _is_sorted(part, _SORT[kind]):
+            part = part.sort(_SORT[kind], maintain_order=True)
+        names = _ORDER[kind] + ([META_PREFIX + f.name for f in info.metadata_fields] if kind == "decision" else [])
+        part = pl.DataFrame([part.get_column(c) for c in names])
+        frames = []
+        start = 0
+        for n in counts[kind]:
+            frames.append(part.slice(start, n))
+            start += n
+        out[kind] = frames
     return out
+
+
+def _passes(part: pl.DataFrame, kind: str) -> bool:
+    """The cheap form of :func:`_checks` on the rows of one kind: null counts and a set test."""
+    nulls = {s.name: s.null_count() for s in part.get_columns()}
+    if any(nulls[c] for c in _REQUIRED[kind]):
+        return False
+    if kind != "event" and (nulls["agent_idx"] != nulls["agent"] or nulls["plan_type_id"] != nulls["plan_type"]):
+        return False
+    return kind != "decision" or bool(part.get_column("outcome").is_in(list(OUTCOMES)).all())
+
+
+def _checks() -> list[tuple[pl.Expr, str]]:
+    """Row checks over the union frame, each with what it means when it fails."""
+    out: list[tuple[pl.Expr, str]] = []
+    for k, kind in enumerate(_KINDS):
+        is_kind = pl.col("_kind") == k
+        out += [(is_kind & pl.col(c).is_null(), f"required field {c!r} is missing or null") for c in _REQUIRED[kind]]
+        if kind != "event":
+            out.append((is_kind & pl.col("agent_idx").is_null() & pl.col("agent").is_not_null(),
+                        "agent {agent!r} is not in the episode's agents"))
+            out.append((is_kind & pl.col("plan_type_id").is_null() & pl.col("plan_type").is_not_null(),
+                        "plan type {plan_type!r} is not in the episode's plan_types"))
+    out.append(((pl.col("_kind") == 0) & pl.col("outcome").is_in(list(OUTCOMES)).not_(),
+                f"outcome {{outcome!r}} is not one of {OUTCOMES}"))
+    return out
+
+
+def _raise_check(group: list[_Source], df: pl.DataFrame, row: int, counts: dict[str, list[int]],
+                 sizes: list[int], checks: list[tuple[pl.Expr, str]]) -> None:
+    rec = df.slice(row, 1)
+    kind = _KINDS[int(rec["_kind"][0])]
+    file_idx = int(rec["_file"][0])
+    within = row - sum(sizes[:_KINDS.index(kind)]) - sum(counts[kind][:file_idx])
+    src = group[file_idx]
+    topic, seq = src.messages(kind)[1][within]
+    values = rec.row(0, named=True)
+    for expr, message in checks:
+        if rec.select(expr).item():
+            raise TraceError(src.path, f"{topic} #{seq}", message.format(**values))
 
 
 def _is_sorted(df: pl.DataFrame, keys: list[str]) -> bool:
@@ -190,38 +242,6 @@ def _is_sorted(df: pl.DataFrame, keys: list[str]) -> bool:
             return False
         ties &= d == 0
     return True
-
-
-def _finish_kind(df: pl.DataFrame, kind: str, info: EpisodeInfo) -> pl.DataFrame:
-    order = _ORDER[kind] + ([META_PREFIX + f.name for f in info.metadata_fields] if kind == "decision" else [])
-    if "agent_idx" not in df.columns:
-        df = df.with_columns(pl.lit(None, pl.Int16).alias("agent_idx"),
-                             *([pl.lit(None, pl.Int16).alias("plan_type_id")] if kind != "event" else []),
-                             *[pl.lit(None, pl.Boolean if f.type == "bool" else pl.Int64).alias(META_PREFIX + f.name)
-                               for f in info.metadata_fields if kind == "decision"])
-    return df.select(order)
-
-
-def _raise_check(group: list[_Source], df: pl.DataFrame, row: int, kind: str, counts: list[int],
-                 checks: list[pl.Expr]) -> None:
-    file_idx = int(np.searchsorted(np.cumsum(counts), row, side="right"))
-    src = group[file_idx]
-    _, where = src.messages(kind)
-    topic, seq = where[row - sum(counts[:file_idx])]
-    flags = df.slice(row, 1).select(checks).row(0, named=True)
-    rec = df.slice(row, 1).row(0, named=True)
-    for name, hit in flags.items():
-        if not hit:
-            continue
-        if name.startswith("missing:"):
-            msg = f"required field {name.split(':', 1)[1]!r} is missing or null"
-        elif name == "unknown agent":
-            msg = f"agent {rec['agent']!r} is not in the episode's agents"
-        elif name == "unknown plan type":
-            msg = f"plan type {rec['plan_type']!r} is not in the episode's plan_types"
-        else:
-            msg = f"outcome {rec['outcome']!r} is not one of {OUTCOMES}"
-        raise TraceError(src.path, f"{topic} #{seq}", msg)
 
 
 def _raise_first_bad(src: _Source, kind: str) -> None:
@@ -253,7 +273,7 @@ def _decode_sources(sources: list[_Source]) -> list[Episode]:
     out: list[Episode | None] = [None] * len(sources)
     for members in groups.values():
         group = [sources[k] for k in members]
-        frames = {kind: _decode_kind(group, kind) for kind in ("decision", "llm_call", "event")}
+        frames = _decode_group(group)
         for j, k in enumerate(members):
             out[k] = Episode(info=sources[k].info, decisions=frames["decision"][j], llm_calls=frames["llm_call"][j],
                              events=frames["event"][j], path=sources[k].path)

@@ -174,28 +174,32 @@ def _walk(c: _Cursor, out: Contents, *, top: bool, dctx: zstandard.ZstdDecompres
     """Walk records until the end of ``c`` (a chunk) or the footer (top level); returns
     whether the footer was reached."""
     buf = c.buf
-    msg = _MSG
-    rec = _REC
+    unpack_rec = _REC.unpack_from
+    unpack_msg = _MSG.unpack_from
     payloads, sequences = out.payloads, out.sequences
-    while c.pos < c.end:
-        start = c.pos
-        if c.pos + 9 > c.end:
+    pos, end = c.pos, c.end
+    while pos < end:
+        start = pos
+        if pos + 9 > end:
+            c.pos = pos
             raise c.fail("cut inside a record header")
-        op, length = rec.unpack_from(buf, c.pos)
-        body = c.pos + 9
-        if body + length > c.end:
-            raise c.fail(f"record opcode 0x{op:02x} declares {length} bytes, {c.end - body} left")
-        c.pos = body + length
+        op, length = unpack_rec(buf, pos)
+        body = pos + 9
+        pos = body + length
+        if pos > end:
+            c.pos = start
+            raise c.fail(f"record opcode 0x{op:02x} declares {length} bytes, {end - body} left")
         if op == OP_MESSAGE:
             if length < 22:
                 raise c.fail(f"message record too short ({length} bytes)", start)
-            cid, seq = msg.unpack_from(buf, body)
+            cid, seq = unpack_msg(buf, body)
             try:
-                payloads[cid].append(buf[body + 22:body + length])
+                payloads[cid].append(buf[body + 22:pos])
             except KeyError:
                 raise c.fail(f"message on channel id {cid}, which no channel record declares", start) from None
             sequences[cid].append(seq)
             continue
+        c.pos = pos
         sub = _Cursor(buf[body:body + length], c.path, c.base + body, c.where)
         if op == OP_CHANNEL:
             ch = _parse_channel(sub)
