@@ -4,15 +4,19 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 TRACES := traces
+EXTRAS ?= dev
 
 .PHONY: demo test lint traces bench figures clean install
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(VENV)/.extras-$(EXTRAS)
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "cachesim needs Python >= 3.11; set PYTHON=python3.11")'
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV) || { $(PYTHON) -m pip install --quiet --user virtualenv && $(PYTHON) -m virtualenv $(VENV); }
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[$(EXTRAS)]'
 	@touch $(STAMP)
+
+$(VENV)/.extras-$(EXTRAS):
+	@mkdir -p $(VENV) && rm -f $(VENV)/.extras-* && touch $@
 
 install: $(STAMP)
 
