@@ -34,6 +34,8 @@ lint: $(STAMP)
 
 traces: $(STAMP)
 	$(PY) -m cachesim.synth.bundle $(TRACES)
+	$(PY) -m pip install --quiet -e '.[dev,envs]'
+	$(PY) -c 'from cachesim.envs.babyai import bundle_babyai; bundle_babyai("$(TRACES)/babyai")' 
 
 figures: $(STAMP)
 	$(PY) -m analysis.figures figures/

@@ -59,7 +59,13 @@ def _error_rate(text: str, model: str) -> float:
 
 
 def run_babyai(args: argparse.Namespace) -> int:
-    from cachesim.envs.babyai import DEFAULT_LEVEL, BabyAIConfig, babyai_levels, check_level, record_babyai
+    from cachesim.envs.babyai import (
+        DEFAULT_LEVEL,
+        BabyAIConfig,
+        babyai_levels,
+        check_level,
+        record_babyai,
+    )
 
     if args.list_levels:
         print("\n".join(babyai_levels()))
@@ -77,5 +83,5 @@ def run_babyai(args: argparse.Namespace) -> int:
         paths = record_babyai(replace(base, level=level), args.out)
         took = time.perf_counter() - start
         rate = f", {len(paths) / took:.1f} episodes/s" if took > 0 and paths else ""
-        print(f"{level}: {len(paths)} episodes -> {args.out} ({took:.1f} s{rate})", file=sys.stderr)
+        print(f"{level}: {len(paths)} episodes -> {args.out} ({took:.2f} s{rate})", file=sys.stderr)
     return 0

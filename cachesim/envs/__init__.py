@@ -6,6 +6,10 @@ environment is an optional extra (``pip install 'cachesim[envs]'``): nothing her
 until a recording starts, so cachesim imports and runs without it.
 
 * :mod:`cachesim.envs.babyai`: the BabyAI levels of ``minigrid`` planned by its ``BabyAIBot``.
+
+A recorder sits beside the synthetic generator: it builds the generator's in-memory episode
+(:class:`cachesim.synth.generator.SimEpisode`) and writes it with the same writer, so recorded
+and synthetic traces share one clock and message order.
 """
 
 from __future__ import annotations

@@ -197,7 +197,8 @@ def record_episode(config: BabyAIConfig, index: int, out_dir: str | Path) -> Pat
                           f"preset, family {config.latency_family}"),
             "model": config.model, "latency_family": config.latency_family,
             "error_rate": config.error_rate, "wrong_answers": run.wrong_answers,
-            "history": config.history, "seconds_per_step_source": "assumption: 1 primitive action ~ 1 s",
+            "history": config.history,
+            "assumptions": "seconds_per_step and latency_family are assumptions (cachesim.envs.babyai)",
         },
     )
     sim = SimEpisode(info, tuple(run.decisions), tuple(run.calls), tuple(run.events), run.end_step)

@@ -19,15 +19,20 @@ How a plan ends is read from the run, when the next one starts (or the episode e
   without acting (replaced) -> ``canceled``;
 * ``Explore`` -> ``completed`` (the bot no longer needs it), or ``canceled`` when the episode ends
   while exploring without success;
-* the bot raises (it gives up, e.g. an opened box hid an object) -> ``failed``, plus a
-  ``bot_error`` event; at the step budget a plan without its effect -> ``canceled``.
+* the bot raises (it gives up, e.g. an opened box hid an object) or re-plans without end within
+  one step -> ``failed``, plus a ``bot_error`` event; at the step budget a plan without its effect -> ``canceled``.
 
 Degraded answers (``error_rate > 0``): at each decision, with that probability, the simulated
 LLM first answers a wrong subgoal (uniformly one of the other plan types, with a target drawn
 from what the agent has seen). It is recorded with its own LLM call, lasts 1-3 steps that the
 agent spends idle (the ``done`` action, a no-op in BabyAI, so the step budget is really used),
-and ends ``failed`` (an action subgoal the environment refuses) or ``canceled`` (a move or an
-exploration the planner drops); then the bot's true subgoal follows with a new call.
+and ends ``failed`` (a wrong open, close, pick up or drop) or ``canceled`` (a wrong move or
+exploration, dropped by the planner); then the bot's true subgoal follows with a new call.
+
+``available`` of a decision lists the plan types executable from the state at its start:
+``GoNextTo`` and ``Explore`` always; ``Pickup`` facing an object with empty hands; ``Drop``
+facing a free cell while carrying; ``Open`` facing a closed door that is unlocked or whose key is
+carried; ``Close`` facing an open door. The bot's own choices are always among them.
 """
 
 from __future__ import annotations
@@ -52,6 +57,27 @@ from cachesim.synth.generator import SimCall, SimDecision, SimEvent
 AGENT = _AGENT.id
 ACTION_TYPES = frozenset({"Open", "Close", "Pickup", "Drop"})
 _OBJECTS = frozenset({"key", "ball", "box"})
+
+MAX_PUSHES_PER_REPLAN = 1000
+"""Subgoals one ``bot.replan()`` may push before the bot is declared stuck. The bot's own plans
+push a handful; on some levels (``BabyAI-UnlockToUnlock-v0``) it pushes without end."""
+
+
+class BotStuckError(Exception):
+    """The bot kept re-planning within one step without choosing an action."""
+
+
+class _GuardedStack(list):  # type: ignore[type-arg]
+    """The bot's subgoal stack, counting pushes so that an endless re-planning loop ends."""
+
+    pushes = 0
+
+    def append(self, item: Any) -> None:
+        self.pushes += 1
+        if self.pushes > MAX_PUSHES_PER_REPLAN:
+            raise BotStuckError(f"more than {MAX_PUSHES_PER_REPLAN} subgoals pushed in one step "
+                                f"(stack depth {len(self)})")
+        super().append(item)
 
 
 def leaves_total(instr: Any) -> int:
@@ -144,11 +170,13 @@ class EpisodeRecorder:
         u = self.u
         self.doors = [(o, bool(o.is_open)) for o in u.grid.grid if o is not None and o.type == "door"]
         bot = BabyAIBot(self.env)
+        stack = bot.stack = _GuardedStack(bot.stack)
         end, terminated, reward = "budget", False, 0.0
         while True:
+            stack.pushes = 0
             try:
                 action = bot.replan()
-            except (AssertionError, DisappearedBoxError) as exc:
+            except (AssertionError, DisappearedBoxError, BotStuckError) as exc:
                 self._event("bot_error", f"{type(exc).__name__}: {exc}")
                 self._end("failed")
                 end = "bot_error"

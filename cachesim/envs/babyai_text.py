@@ -70,6 +70,21 @@ def obj_name(obj: WorldObj, article: str = "the") -> str:
     return name
 
 
+def _plural(word: str) -> str:
+    return word + ("es" if word.endswith(("x", "s")) else "s")
+
+
+def seen_summary(objs: Sequence[WorldObj]) -> str:
+    """Objects grouped by what they look like, in the order first seen: ``a red ball, 3 open
+    green doors``."""
+    counts: dict[str, int] = {}
+    for o in objs:
+        key = obj_name(o, "").strip()
+        counts[key] = counts.get(key, 0) + 1
+    return ", ".join(f"{'an' if k[0] in 'aeiou' else 'a'} {k}" if n == 1 else f"{n} {_plural(k)}"
+                     for k, n in counts.items())
+
+
 def desc_name(desc: ObjDesc) -> str:
     """The words of a mission's object description, as the mission says them (``a key``, ``the
     red ball on your left``), without re-matching the description against the world."""
@@ -126,7 +141,9 @@ def describe_view(image: np.ndarray) -> list[str]:
             color = IDX_TO_COLOR[int(image[i, j, 1])]
             if kind == "door":
                 state = int(image[i, j, 2])
-                kind = "open door" if state == _OPEN else "locked door" if state == _LOCKED else "closed door"
+                state_word = "open" if state == _OPEN else "locked" if state == _LOCKED else "closed"
+                things.append(f"{'an' if state == _OPEN else 'a'} {state_word} {color} door {_where(i - ax, ay - j)}")
+                continue
             things.append(f"a {color} {kind} {_where(i - ax, ay - j)}")
     walls = []
     for name, di, dj in (("forward", 0, -1), ("left", -1, 0), ("right", 1, 0)):
@@ -154,7 +171,7 @@ def render_prompt(*, level: str, mission: str, step: int, max_steps: int, carryi
     lines.append(f"Step {step} of at most {max_steps}.")
     lines.append(f"You carry {obj_name(carrying)}." if carrying is not None else "You carry nothing.")
     if seen:
-        lines.append("Seen so far: " + ", ".join(obj_name(o) for o in seen) + ".")
+        lines.append("Seen so far: " + seen_summary(seen) + ".")
     lines.append("You see " + ", ".join(view) + "." if view else "You see nothing but floor.")
     if history:
         lines.append("Your last plans:")
