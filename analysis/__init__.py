@@ -21,6 +21,9 @@ Tables 3, 4                 ``warmstart.run_warmstart`` (on ``warmstart.long_hor
                             for Table 4) -> ``warmstart.warmstart_table``
 latency scaling (new)       ``sensitivity.run_latency_scale`` -> ``latency_scale_frame`` ->
                             ``sensitivity.figure_latency_scale``
+BabyAI (new)                ``babyai.record_corpus`` -> ``babyai.locality_frame`` /
+                            ``babyai.figure_locality``; ``babyai.level_frame`` ->
+                            ``babyai.figure_levels``, ``babyai.verdict``
 everything                  ``python -m analysis.figures OUT_DIR`` (:func:`analysis.figures.main`)
 ==========================  ==================================================================
 

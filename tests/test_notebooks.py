@@ -16,8 +16,9 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 NOTEBOOKS = REPO / "notebooks"
-OWNED_ELSEWHERE = {"babyai.ipynb"}
-NAMES = sorted(p.name for p in NOTEBOOKS.glob("*.ipynb") if p.name not in OWNED_ELSEWHERE)
+NAMES = sorted(p.name for p in NOTEBOOKS.glob("*.ipynb"))
+NEEDS: dict[str, tuple[str, ...]] = {"babyai.ipynb": ("minigrid",)}
+"""Optional extras a notebook records with (skipped without them locally, required under CI)."""
 TIMEOUT_S = 60
 
 
@@ -44,7 +45,7 @@ def traces() -> Path:
 
 
 def test_notebooks_are_listed() -> None:
-    assert {"locality.ipynb", "strategies.ipynb", "cache.ipynb", "sensitivity.ipynb"} <= set(NAMES)
+    assert {"locality.ipynb", "strategies.ipynb", "cache.ipynb", "sensitivity.ipynb", "babyai.ipynb"} <= set(NAMES)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -61,6 +62,8 @@ def test_notebook_runs(name: str, traces: Path, tmp_path: Path, monkeypatch: pyt
     nbformat = _require("nbformat")
     nbclient = _require("nbclient")
     _require("ipykernel")
+    for module in NEEDS.get(name, ()):
+        _require(module)
     monkeypatch.setenv("CACHESIM_TRACES", str(traces))
     monkeypatch.setenv("CACHESIM_FIGURES", str(tmp_path))
     monkeypatch.setenv("CACHESIM_LIMIT", "3")
