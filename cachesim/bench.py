@@ -6,9 +6,12 @@ Replays the bundled traces (every ``traces/<benchmark>/<model>/`` folder, warm-s
 ``train/``), or the given traces, or, when neither exists, TDW-MAT-like episodes generated with
 :mod:`cachesim.synth` into a temporary folder. Episodes are read and warm starts built once,
 before timing; each replay is timed with ``time.perf_counter`` on one core. ``first`` is the
-first replay (it also builds the episodes' integer views), ``best`` the fastest of ``--repeat``
-further replays (what a sweep over the same episodes sees), ``no log`` the same without the
-per-decision event log.
+first replay (it also builds the episodes' integer views and compiles the warm starts),
+``best`` the fastest of ``--repeat`` further replays with the per-decision event log (what a
+sweep over the same episodes sees), ``frames`` the same when every result frame (summary,
+episodes, events, plans) is also built (they are built when first read), ``no log`` without
+the event log. ``--generic`` times the generic engine instead of the fused loops
+(:mod:`cachesim.engine.fast`).
 """
 
 from __future__ import annotations
@@ -55,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--episodes", type=int, default=40, help="synthetic episodes when no trace exists")
     p.add_argument("--delay", default="lognormal")
+    p.add_argument("--generic", action="store_true", help="time the generic engine, not the fused loops")
+    p.add_argument("--strategy", default=",".join(STRATEGIES), help="comma-separated strategies to time")
     args = p.parse_args(argv)
     delay_config(args.delay)
     with tempfile.TemporaryDirectory() as tmp:
@@ -62,21 +67,24 @@ def main(argv: list[str] | None = None) -> int:
         groups = [(ev, resolve_warm_start(tr, 2) if tr else None) for ev, tr in groups]
         n_eps = sum(len(ev) for ev, _ in groups)
         print(f"{n_eps} episodes from {where}; delay {args.delay}; best of {args.repeat}")
-        print(f"{'strategy':13s} {'decisions':>9s} {'first/s':>10s} {'best/s':>10s} {'no log/s':>10s}")
-        for name in STRATEGIES:
-            def run_all(record: bool = True, name: str = name) -> tuple[float, int]:
+        print(f"{'strategy':13s} {'decisions':>9s} {'first/s':>10s} {'best/s':>10s} {'frames/s':>10s} {'no log/s':>10s}")
+        for name in [x.strip() for x in args.strategy.split(",") if x.strip()]:
+            def run_all(record: bool = True, frames: bool = False, name: str = name) -> tuple[float, int]:
                 t0 = time.perf_counter()
                 n = 0
                 for ev, warm in groups:
                     r = replay(ev, strategy=name, delay=args.delay, seed=0, record_events=record,
-                               prefill=warm if name == "agenticcache" else None)
+                               prefill=warm if name == "agenticcache" else None, fast=not args.generic)
                     n += r.totals["decisions"]
+                    if frames:
+                        r.summary, r.episodes, r.events, r.plans  # noqa: B018 (built when read)
                 return time.perf_counter() - t0, n
 
             first, n = run_all()
             best = min(run_all()[0] for _ in range(args.repeat))
+            framed = min(run_all(frames=True)[0] for _ in range(args.repeat))
             nolog = min(run_all(False)[0] for _ in range(args.repeat))
-            print(f"{name:13s} {n:9d} {n / first:10,.0f} {n / best:10,.0f} {n / nolog:10,.0f}")
+            print(f"{name:13s} {n:9d} {n / first:10,.0f} {n / best:10,.0f} {n / framed:10,.0f} {n / nolog:10,.0f}")
     return 0
 
 

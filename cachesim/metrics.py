@@ -14,14 +14,16 @@ Definitions (``docs/model.md`` states them in prose):
 * ``right_steps`` / ``wasted_steps``: steps spent on reference plans / on wrong plans, replaced
   or rolled-back plans and undoing; ``accuracy`` = (right - wasted) / steps, the last value of
   the plan execution accuracy over steps (:func:`accuracy_over_steps`).
-* ``success``: the reference sub-goals completed within the step budget; for TDW-MAT the
-  finished fraction, otherwise 1.0 or 0.0.
+* ``success``: the reference sub-goals completed within the step budget, under the episode's
+  ``success_rule``: ``fraction`` (TDW-MAT) the finished fraction of its sub-goals, ``all``
+  1.0 or 0.0; ``reference_success`` is the trace's own score under the same rule.
 * ``cache_entries`` (at the end) and ``cache_entries_max``; ``footprint_bytes`` = entries x
   (4 + sum of the filter fields' ``size_bytes``).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -118,7 +120,7 @@ def episode_row(sim: Sim, agents: list[dict[str, Any]], ep_index: int) -> dict[s
         "paused_s": max(0.0, (sim.end_us - steps * d.sps_us) / US),
         "budget_exhausted": sim.finished_by_budget,
         "success": success,
-        "reference_success": info.subgoal_fraction if d.fraction_success else (1.0 if info.success else 0.0),
+        "reference_success": info.score,
     }
     for k in ("decisions", "hits", "right_hits", "wrong_hits", "misses", "llm_calls", "input_tokens",
               "output_tokens", "cost_usd", "wait_s", "right_steps", "wasted_steps", "subgoals",
@@ -234,20 +236,33 @@ class LogAccumulator:
 
 
 def aggregate(episodes: pl.DataFrame) -> dict[str, Any]:
-    """Totals over episodes (counts, tokens, cost, wall-clock seconds as if run back to back)
-    and means (success rate, latency per episode)."""
-    n = episodes.height
+    """Totals over the rows of an ``episodes`` frame (see :func:`aggregate_rows`)."""
+    return aggregate_rows(episodes.to_dicts())
+
+
+def aggregate_rows(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    """Totals over episode rows (:func:`episode_row`): counts, tokens, cost, wall-clock seconds
+    as if run back to back, and means (success rate, latency per episode). Floats are summed
+    with :func:`math.fsum`, so the totals do not depend on the summation order."""
+    n = len(episodes)
     if n == 0:
         return {k: 0 for k in AGGREGATE_KEYS} | {"episodes": 0}
-    s = {c: episodes[c].sum() for c in ("decisions", "hits", "right_hits", "wrong_hits", "misses", "llm_calls",
-                                        "input_tokens", "output_tokens", "steps", "wasted_steps", "right_steps",
-                                        *EXTRA_COUNTERS)}
+
+    def tot(k: str) -> int:
+        return sum(e[k] for e in episodes)
+
+    def ftot(k: str) -> float:
+        return math.fsum(e[k] for e in episodes)
+
+    s = {c: tot(c) for c in ("decisions", "hits", "right_hits", "wrong_hits", "misses", "llm_calls",
+                             "input_tokens", "output_tokens", "steps", "wasted_steps", "right_steps",
+                             *EXTRA_COUNTERS)}
     out: dict[str, Any] = {
-        "success_rate": float(episodes["success"].mean()),
-        "latency_s": float(episodes["latency_s"].sum()),
+        "success_rate": ftot("success") / n,
+        "latency_s": ftot("latency_s"),
         "input_tokens": int(s["input_tokens"]),
         "output_tokens": int(s["output_tokens"]),
-        "cost_usd": float(episodes["cost_usd"].sum()),
+        "cost_usd": ftot("cost_usd"),
         "llm_calls": int(s["llm_calls"]),
         "decisions": int(s["decisions"]),
         "hits": int(s["hits"]),
@@ -256,15 +271,15 @@ def aggregate(episodes: pl.DataFrame) -> dict[str, Any]:
         "misses": int(s["misses"]),
         "right_hits": int(s["right_hits"]),
         "episodes": n,
-        "latency_s_per_episode": float(episodes["latency_s"].mean()),
+        "latency_s_per_episode": ftot("latency_s") / n,
         "steps": int(s["steps"]),
         "wasted_steps": int(s["wasted_steps"]),
-        "fallback_latency_s": float((episodes["fallback_latency_s"] * episodes["misses"]).sum() / s["misses"])
+        "fallback_latency_s": math.fsum(e["fallback_latency_s"] * e["misses"] for e in episodes) / s["misses"]
         if s["misses"] else 0.0,
-        "wait_s": float(episodes["wait_s"].sum()),
-        "reference_success_rate": float(episodes["reference_success"].mean()),
-        "cache_entries_per_episode": float(episodes["cache_entries"].mean()),
-        "footprint_bytes_per_episode": float(episodes["footprint_bytes"].mean()),
+        "wait_s": ftot("wait_s"),
+        "reference_success_rate": ftot("reference_success") / n,
+        "cache_entries_per_episode": tot("cache_entries") / n,
+        "footprint_bytes_per_episode": tot("footprint_bytes") / n,
     }
     for k in EXTRA_COUNTERS:
         out[k] = int(s[k])

@@ -16,8 +16,7 @@ from __future__ import annotations
 import os
 import weakref
 import zlib
-from collections.abc import Iterable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +29,13 @@ from cachesim.engine.data import EpisodeData
 from cachesim.engine.sim import EngineConfig, Sim
 from cachesim.engine.spec import config_json
 from cachesim.errors import ConfigError
-from cachesim.metrics import LogAccumulator, accuracy_over_steps, agent_rows, aggregate, episode_row
+from cachesim.metrics import (
+    LogAccumulator,
+    accuracy_over_steps,
+    agent_rows,
+    aggregate_rows,
+    episode_row,
+)
 from cachesim.policies import policy_config
 from cachesim.policies.prefill_build import (
     WarmStart,
@@ -40,7 +45,7 @@ from cachesim.policies.prefill_build import (
 from cachesim.prefill import Prefill
 from cachesim.pricing import PriceTable
 from cachesim.strategies import strategy_config
-from cachesim.trace import Episode, read_episodes
+from cachesim.trace import Episode, read_episodes, trace_paths
 
 RNG_STREAMS: tuple[str, ...] = ("delay", "policy", "durations", "strategy")
 
@@ -48,7 +53,9 @@ EpisodesLike = Episode | str | os.PathLike[str] | Iterable[Episode | str | os.Pa
 PrefillLike = None | WarmStart | Prefill | str | os.PathLike[str] | Iterable[Episode | str | os.PathLike[str]]
 
 
-@dataclass(frozen=True)
+Frame = pl.DataFrame | Callable[[], pl.DataFrame]
+
+
 class Result:
     """What one strategy did on a set of episodes.
 
@@ -56,15 +63,44 @@ class Result:
     aggregates over episodes (:data:`cachesim.metrics.AGGREGATE_KEYS` first); ``events``: one
     row per decision (and per speculation wait); ``plans``: one row per executed plan;
     ``config``: the resolved configuration.
+
+    The four frames may be given as zero-argument functions; each is then built the first time
+    it is read (a sweep that only reads ``totals`` never pays for them).
     """
 
-    strategy: str
-    summary: pl.DataFrame
-    episodes: pl.DataFrame
-    totals: dict[str, Any]
-    events: pl.DataFrame
-    plans: pl.DataFrame
-    config: dict[str, Any] = field(default_factory=dict)
+    __slots__ = ("strategy", "totals", "config", "_frames")
+
+    def __init__(self, strategy: str, summary: Frame, episodes: Frame, totals: dict[str, Any], events: Frame,
+                 plans: Frame, config: dict[str, Any] | None = None) -> None:
+        self.strategy = strategy
+        self.totals = totals
+        self.config = config if config is not None else {}
+        self._frames: dict[str, Frame] = {"summary": summary, "episodes": episodes, "events": events, "plans": plans}
+
+    def _frame(self, name: str) -> pl.DataFrame:
+        f = self._frames[name]
+        if not isinstance(f, pl.DataFrame):
+            f = self._frames[name] = f()
+        return f
+
+    @property
+    def summary(self) -> pl.DataFrame:
+        return self._frame("summary")
+
+    @property
+    def episodes(self) -> pl.DataFrame:
+        return self._frame("episodes")
+
+    @property
+    def events(self) -> pl.DataFrame:
+        return self._frame("events")
+
+    @property
+    def plans(self) -> pl.DataFrame:
+        return self._frame("plans")
+
+    def __repr__(self) -> str:
+        return f"Result(strategy={self.strategy!r}, episodes={self.totals.get('episodes', 0)}, totals={self.totals!r})"
 
     def accuracy_over_steps(self, episode_id: str, agent: str) -> np.ndarray:
         """Plan execution accuracy of one agent at every step of one episode."""
@@ -97,6 +133,33 @@ def _episodes(episodes: EpisodesLike) -> list[Episode]:
             raise ConfigError("pass either Episode values or trace paths, not both")
         return list(read_episodes(paths))
     return out
+
+
+def _trace_files(x: Any) -> list[Path] | None:
+    """The trace files named by ``x`` (paths of files or directories), or None when ``x`` is
+    not only paths of traces (Episode values, a prefill, JSON files)."""
+    items = [x] if isinstance(x, str | os.PathLike) else list(x) if isinstance(x, list | tuple) else None
+    if not items or not all(isinstance(i, str | os.PathLike) for i in items):
+        return None
+    if any(Path(i).suffix.lower() == ".json" for i in items):
+        return None
+    return [p.resolve() for p in trace_paths(items)]
+
+
+def _without_training(episodes: EpisodesLike, prefill: PrefillLike) -> EpisodesLike:
+    """``episodes`` without the training traces of ``prefill`` when both are trace paths (a
+    directory of evaluation traces may hold its ``train/`` folder), as ``cachesim replay``
+    does."""
+    evals = _trace_files(episodes)
+    train = _trace_files(prefill) if prefill is not None else None
+    if not evals or not train:
+        return episodes
+    keep = [p for p in evals if p not in set(train)]
+    if len(keep) == len(evals):
+        return episodes
+    if not keep:
+        raise ConfigError("every evaluation trace is also a training trace of the prefill")
+    return keep
 
 
 def resolve_warm_start(prefill: PrefillLike, order: int) -> WarmStart | None:
@@ -170,6 +233,7 @@ def replay(
     prices: PriceTable | None = None,
     target_model: str | None = None,
     record_events: bool = True,
+    fast: bool = True,
 ) -> Result:
     """Replay ``episodes`` (Episode values, trace files or directories).
 
@@ -177,10 +241,14 @@ def replay(
     ``"agenticcache:order=3,capacity=20"``, ``"queue:base=lognormal,slots=2"``) or config
     dataclasses. ``policy`` is used by strategies that take one (default: the strategy's
     ``default_policy``). ``prefill`` warm-starts the policy (training episodes or trace paths,
-    a :class:`~cachesim.prefill.Prefill` or its JSON file); None is a cold start.
+    a :class:`~cachesim.prefill.Prefill` or its JSON file); None is a cold start. When both
+    ``episodes`` and ``prefill`` are trace paths, training traces found among the evaluation
+    traces are not replayed (as with ``cachesim replay``).
     ``target_model`` is the planner model queried (default: each episode's recorded planner).
+    ``fast=False`` runs the generic engine even where the strategy offers a fused loop
+    (``Strategy.fused``, :mod:`cachesim.engine.fast`; the results are identical, only slower).
     """
-    eps = _episodes(episodes)
+    eps = _episodes(_without_training(episodes, prefill))
     s_cfg = strategy_config(strategy)
     d_cfg = delay_config(delay)
     e_cfg = engine or EngineConfig()
@@ -198,6 +266,7 @@ def replay(
     elif policy is not None:
         raise ConfigError(f"strategy {s_cfg.name!r} takes no policy; got policy={policy!r}")
     strat = s_cfg.build(pol)
+    runner = strat.fused() if fast and hasattr(strat, "fused") else None
     model = d_cfg.build()
     agents_rows: list[dict[str, Any]] = []
     ep_rows: list[dict[str, Any]] = []
@@ -207,14 +276,18 @@ def replay(
         rngs = episode_rngs(seed, ep.info.episode_id)
         model.begin(data, rngs["delay"])
         sim = Sim(data, strat, model, e_cfg, rngs, target_model or data.planner_model)
-        sim.run()
+        if runner is not None:
+            runner(sim)
+        else:
+            sim.run()
         rows = agent_rows(sim, table, i)
         agents_rows.extend(rows)
         ep_rows.append(episode_row(sim, rows, i))
         if e_cfg.record_events:
             logs.add(sim, i)
-    summary = pl.DataFrame(agents_rows) if agents_rows else pl.DataFrame()
-    ep_frame = pl.DataFrame(ep_rows) if ep_rows else pl.DataFrame()
+    def frame(rows: list[dict[str, Any]]) -> Callable[[], pl.DataFrame]:
+        return lambda: pl.DataFrame(rows) if rows else pl.DataFrame()
+
     config = {
         "cachesim_version": __version__,
         "strategy": {"name": s_cfg.name, "options": config_json(s_cfg)},
@@ -229,10 +302,10 @@ def replay(
     }
     return Result(
         strategy=s_cfg.name,
-        summary=summary,
-        episodes=ep_frame,
-        totals=aggregate(ep_frame),
-        events=logs.events() if e_cfg.record_events else pl.DataFrame(),
-        plans=logs.plans() if e_cfg.record_events else pl.DataFrame(),
+        summary=frame(agents_rows),
+        episodes=frame(ep_rows),
+        totals=aggregate_rows(ep_rows),
+        events=logs.events if e_cfg.record_events else pl.DataFrame,
+        plans=logs.plans if e_cfg.record_events else pl.DataFrame,
         config=config,
     )

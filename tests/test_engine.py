@@ -25,7 +25,8 @@ def write_episode(path: Path, plans: dict[str, list[Plan]], *, sps: float = 1.0,
                   types: tuple[str, ...] = ("x", "y", "z"), fields: tuple[FieldSpec, ...] = (FieldSpec("held", "int", 1),),
                   benchmark: str = "unit", gaps: dict[str, int] | None = None, success: bool = True,
                   roles: dict[str, str] | None = None, events: list[dict[str, Any]] | None = None,
-                  available: dict[str, list[list[str] | None]] | None = None, subgoals_total: int | None = None):
+                  available: dict[str, list[list[str] | None]] | None = None, subgoals_total: int | None = None,
+                  success_rule: str = "all"):
     """Write and read back one episode (see the module docstring)."""
     total = sum(p[3] for seq in plans.values() for p in seq)
     info = EpisodeInfo(
@@ -33,6 +34,7 @@ def write_episode(path: Path, plans: dict[str, list[Plan]], *, sps: float = 1.0,
         agents=tuple(Agent(a, (roles or {}).get(a, "agent")) for a in plans), step_budget=budget,
         seconds_per_step=sps, plan_types=types, metadata_fields=fields, success=success,
         subgoals_done=total, subgoals_total=subgoals_total if subgoals_total is not None else total,
+        success_rule=success_rule,
     )
     with TraceWriter(path, info) as w:
         for a, seq in plans.items():
@@ -133,15 +135,29 @@ def test_step_budget_cuts_the_episode_and_success(tmp_path: Path) -> None:
     assert cut.summary["subgoals"][0] < 2
 
 
-def test_tdw_mat_success_is_the_finished_fraction(tmp_path: Path) -> None:
-    ep = write_episode(tmp_path / "f.mcap", {"a": cycle(9, lat=5.0)}, benchmark="tdw-mat", budget=40, subgoals_total=4)
+def test_success_follows_the_episodes_success_rule(tmp_path: Path) -> None:
+    # "fraction" (TDW-MAT's transport rate): the finished fraction of the episode's sub-goals
+    ep = write_episode(tmp_path / "f.mcap", {"a": cycle(9, lat=5.0)}, benchmark="tdw-mat", budget=40, subgoals_total=4,
+                       success=False, success_rule="fraction")
     r = replay(ep, strategy="sync", engine=EngineConfig(blocking="agent"))
     assert r.totals["success_rate"] == pytest.approx(3 / 4)  # the reference finished 3 of 4, all within budget
+    assert r.totals["reference_success_rate"] == pytest.approx(ep.info.score) == pytest.approx(3 / 4)
     busy = write_episode(tmp_path / "g.mcap", {"a": cycle(9, lat=5.0), "b": [("y", 40, {"held": 0}, 0, None, 0, 0)]},
-                         benchmark="tdw-mat", budget=40, subgoals_total=4)
+                         benchmark="tdw-mat", budget=40, subgoals_total=4, success=False, success_rule="fraction")
     r2 = replay(busy, strategy="sync", engine=EngineConfig(blocking="agent"))
     # b keeps the environment running, so each 5 s wait costs 5 steps: only the first z ends by 40
     assert r2.totals["success_rate"] == pytest.approx(1 / 4)
+    # "all": 0 or 1 whatever the benchmark; the rule is the episode's, not the benchmark's
+    strict = write_episode(tmp_path / "h.mcap", {"a": cycle(9, lat=5.0)}, benchmark="tdw-mat", budget=40,
+                           subgoals_total=4, success=False, success_rule="all")
+    assert replay(strict, strategy="sync").totals["success_rate"] == 0.0 == strict.info.score
+    lost = write_episode(tmp_path / "i.mcap", {"a": cycle(9, lat=5.0), "b": [("y", 40, {"held": 0}, 0, None, 0, 0)]},
+                         benchmark="unit", budget=40)
+    t = replay(lost, strategy="sync", engine=EngineConfig(blocking="agent")).totals
+    assert t["reference_success_rate"] == 1.0 and t["success_rate"] == 0.0   # 2 of 3 sub-goals lost to the budget
+    frac = write_episode(tmp_path / "j.mcap", {"a": cycle(9, lat=5.0), "b": [("y", 40, {"held": 0}, 0, None, 0, 0)]},
+                         benchmark="unit", budget=40, success_rule="fraction")
+    assert replay(frac, strategy="sync", engine=EngineConfig(blocking="agent")).totals["success_rate"] == pytest.approx(1 / 3)
 
 
 # -- caches --------------------------------------------------------------------------------
@@ -282,3 +298,14 @@ def test_a_correction_replaces_a_wrong_plan(tmp_path: Path) -> None:
     assert undo["wasted_steps"] == 5 and undo["steps"] == 25
     frozen = replay(ep, strategy="agenticcache:query_period=12,replacement=false", prefill=warm).totals
     assert frozen["replacements"] == 0 and frozen["wasted_steps"] == 10 and frozen["steps"] == 30
+
+
+def test_training_traces_under_the_evaluation_folder_are_not_replayed(tmp_path: Path) -> None:
+    (tmp_path / "train").mkdir()
+    write_episode(tmp_path / "e0.mcap", {"a": cycle(6)})
+    write_episode(tmp_path / "train" / "t0.mcap", {"a": cycle(9)})
+    r = replay(str(tmp_path), strategy="agenticcache", prefill=str(tmp_path / "train"))
+    assert r.config["episodes"] == ["e0"]
+    assert replay(str(tmp_path), strategy="agenticcache").config["episodes"] == ["e0", "t0"]   # no prefill: all
+    with pytest.raises(ConfigError, match="every evaluation trace is also a training trace"):
+        replay(str(tmp_path / "train"), strategy="agenticcache", prefill=str(tmp_path / "train"))

@@ -38,7 +38,8 @@ def _episodes(tmp_path: Path) -> dict[str, Any]:
         plans = {a: [(t, d, {"held": h}, g, lat, ti, to) for t, d, h, g, lat, ti, to in seq]
                  for a, seq in e["agents"].items()}
         out[name] = write_episode(tmp_path / f"{name}.mcap", plans, sps=e["seconds_per_step"], budget=e["step_budget"],
-                                  benchmark=e["benchmark"], events=e["events"], subgoals_total=e.get("subgoals_total"))
+                                  benchmark=e["benchmark"], events=e["events"], subgoals_total=e.get("subgoals_total"),
+                                  success_rule=e.get("success_rule", "all"))
     return out
 
 

@@ -65,7 +65,37 @@ def test_scoring_c_times_importance(data: EpisodeData) -> None:
     assert cache(data, seeds, sel, scoring=lambda c, conf, cand: -c).predict(0, X, 0) == Z
     p = cache(data, seeds, sel)
     p.predict(0, X, 0)
-    assert p.ncand[0][Y] == 11 and p.ncand[0][Z] == 11   # both were candidates
+    # N_cand counts the types executable at the lookup (every type: 'available' is not recorded)
+    assert p.ncand[0] == [1, 11, 11] and p.nconf[0] == [0, 2, 8]
+    p = cache(data, seeds, sel, candidates="cache")
+    p.predict(0, X, 0)
+    assert p.ncand[0] == [0, 11, 11]                       # the scored entries' types only
+
+
+def test_learned_ranges_filter_after_min_obs_observations(data: EpisodeData) -> None:
+    # rows: held = 0..5 at steps 0, 5, ..., 25; 'step' is a clock field
+    p = cache(data, fields=("held", "step"))                # min_obs=2
+    p.insert(0, X, 1, Y)                                     # one observation: held 1, step 5
+    assert p.entries(0) == [(X, Y, 1, [1, -(1 << 62)], [1, 1 << 62])]   # the clock is unbounded
+    assert [p.predict(0, X, r) for r in range(6)] == [Y] * 6  # one point is no range yet
+    p.correct(0, X, 3, Y, -1)                                # a second: held [1, 3]
+    assert [p.predict(0, X, r) for r in range(6)] == [MISS, Y, Y, Y, MISS, MISS]
+    strict = cache(data, fields=("held", "step"), min_obs=1, clock_fields=())
+    strict.insert(0, X, 1, Y)
+    assert [strict.predict(0, X, r) for r in range(6)] == [MISS, Y, MISS, MISS, MISS, MISS]
+    strict.insert(0, X, 3, Y)                                # steps [5, 15] now block rows 4 and 5
+    assert [strict.predict(0, X, r) for r in range(6)] == [MISS, Y, Y, Y, MISS, MISS]
+    strict.insert(0, X, 4, Y)
+    assert strict.predict(0, X, 5) == MISS                   # step 25 is beyond every step seen
+
+
+def test_seeded_ranges_filter_as_given_and_an_observation_lifts_a_clock_bound(data: EpisodeData) -> None:
+    seeds = [Seed(None, ("x",), "y", 1, {"held": (0, 5), "step": (0, 10)})]
+    p = cache(data, seeds, fields=("held", "step"))
+    assert [p.predict(0, X, r) for r in range(6)] == [Y, Y, Y, MISS, MISS, MISS]   # step <= 10
+    p.insert(0, X, 3, Y)                                     # chosen at step 15: the upper bound goes
+    assert [p.predict(0, X, r) for r in range(6)] == [Y] * 6
+    assert p.entries(0)[0][3:] == ([0, 0], [5, 1 << 62])
 
 
 def test_ties_break_by_the_seeded_generator(data: EpisodeData) -> None:
@@ -85,7 +115,7 @@ def test_ties_break_by_the_seeded_generator(data: EpisodeData) -> None:
 
 
 def test_confirm_correct_insert_update_counts_and_ranges(data: EpisodeData) -> None:
-    p = cache(data)
+    p = cache(data, min_obs=1)
     p.insert(0, X, 0, Y)                     # x->y at held 0
     assert p.entries(0) == [(X, Y, 1, [0], [0])]
     p.confirm(0, X, 0, Y)

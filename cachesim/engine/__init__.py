@@ -1,5 +1,6 @@
 """The replay engine: the reference run as integer lists (:mod:`.data`), plug-in specs
-(:mod:`.spec`) and the two-clock event loop (:mod:`.sim`).
+(:mod:`.spec`), the two-clock event loop (:mod:`.sim`) and its fused versions for the built-in
+strategies (:mod:`.fast`).
 
 Nothing here imports a policy or a strategy; they are handed to :class:`Sim` as values.
 """

@@ -20,17 +20,6 @@ from cachesim.trace.episode import Episode, EpisodeInfo
 US = 1_000_000
 """Wall-clock time is kept in integer microseconds."""
 
-FRACTION_BENCHMARKS: frozenset[str] = frozenset({"tdwmat"})
-"""Benchmarks whose success is the finished fraction of sub-goals (TDW-MAT's transport rate)
-even when the trace does not say so; a trace whose episode record has ``success_rule:
-fraction`` is scored that way whatever its benchmark. Names are compared without case, ``-``
-and ``_``."""
-
-
-def benchmark_key(name: str) -> str:
-    return name.lower().replace("-", "").replace("_", "").replace(" ", "")
-
-
 def latency_family(benchmark: str) -> str:
     """``behavior`` for BEHAVIOR-1K, else ``tdw`` (the presets' two latency families)."""
     return "behavior" if "behavior" in benchmark.lower() else "tdw"
@@ -48,7 +37,9 @@ class EpisodeData:
     (summed over the row's calls). Calls not linked to a decision are attached to the agent's
     decision pending at the call's step. ``event_after[row]`` says whether an environment event
     aimed at the agent (or at every agent) happened after the decision and up to the agent's
-    next decision.
+    next decision. ``fraction_success``: the episode's ``success_rule`` is ``fraction`` (its
+    success is the finished fraction of its sub-goals, TDW-MAT's transport rate).
+    ``median_dur``: the median of the positive plan durations (0 when there is none).
     """
 
     info: EpisodeInfo
@@ -65,6 +56,7 @@ class EpisodeData:
     gap: list[int]
     subgoals: list[int]
     avail: list[int]
+    avail_types: list[tuple[int, ...]]
     n_calls: list[int]
     in_tok: list[int]
     out_tok: list[int]
@@ -82,6 +74,7 @@ class EpisodeData:
     fallback_out: int
     subgoals_ref: int
     fraction_success: bool
+    median_dur: float
     field_sizes: dict[str, int] = field(default_factory=dict)
 
     @property
@@ -133,6 +126,14 @@ class EpisodeData:
                     if i is not None:
                         m |= 1 << i
                 avail[r] = m | (1 << ptype[r])
+
+        by_mask: dict[int, tuple[int, ...]] = {}
+        avail_types = []
+        for m in avail:
+            ts = by_mask.get(m)
+            if ts is None:
+                ts = by_mask[m] = tuple(t for t in range(n_types) if (m >> t) & 1)
+            avail_types.append(ts)
 
         n_calls = [0] * n
         in_tok = [0] * n
@@ -197,13 +198,13 @@ class EpisodeData:
         return cls(
             info=info, n_rows=n, n_agents=n_agents, n_types=n_types, agent_lo=agent_lo, agent_hi=agent_hi,
             agent_of=agent_of, ptype=ptype, start=start, end=end, dur=dur, gap=gap, subgoals=subgoals,
-            avail=avail, n_calls=n_calls, in_tok=in_tok, out_tok=out_tok, rec_lat_us=rec_lat_us,
+            avail=avail, avail_types=avail_types, n_calls=n_calls, in_tok=in_tok, out_tok=out_tok, rec_lat_us=rec_lat_us,
             event_after=event_after, meta=ep.metadata_array(), type_durs=type_durs, call_latencies_us=call_lat,
             roles=[a.role for a in info.agents], sps_us=sps_us, budget=int(info.step_budget),
             family=latency_family(info.benchmark), planner_model=info.planner_model,
             fallback_in=fallback_in, fallback_out=fallback_out, subgoals_ref=int(sum(subgoals)),
-            fraction_success=(getattr(info, "success_rule", "all") == "fraction"
-                              or benchmark_key(info.benchmark) in FRACTION_BENCHMARKS),
+            fraction_success=info.success_rule == "fraction",
+            median_dur=float(np.median([x for x in dur if x > 0])) if any(x > 0 for x in dur) else 0.0,
             field_sizes={f.name: f.size_bytes for f in info.metadata_fields},
         )
 

@@ -17,6 +17,9 @@ for its pending reference decision, ``on_answer`` when a query it issued arrives
 ``on_timer``, ``on_plan_end``. It acts through the :class:`Sim` methods ``run_reference``,
 ``run_wrong``, ``query``, ``wait_for``, ``interrupt``, ``idle`` and ``timer``; the engine keeps
 every counter (metrics are never computed by strategies).
+
+This is the generic engine, the reference for :mod:`cachesim.engine.fast`, whose fused loops
+replay the built-in strategies with the same results; a change here must be made there too.
 """
 
 from __future__ import annotations

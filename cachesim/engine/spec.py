@@ -9,6 +9,7 @@ declared type and rejects unknown keys with the list of valid ones. Configs roun
 from __future__ import annotations
 
 import dataclasses
+import functools
 import typing
 from collections.abc import Mapping
 from typing import Any
@@ -52,8 +53,12 @@ def make_config(cls: type, params: Mapping[str, Any], *, what: str) -> Any:
     """Build the dataclass ``cls`` from ``params`` (strings are coerced to the field types)."""
     if not dataclasses.is_dataclass(cls):
         return cls
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    hints = typing.get_type_hints(cls)
+    fields, hints = _fields_and_hints(cls)
+    if not params:
+        try:
+            return cls()
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{what}: {exc}") from None
     kwargs: dict[str, Any] = {}
     for key, value in params.items():
         if key not in fields:
@@ -63,6 +68,12 @@ def make_config(cls: type, params: Mapping[str, Any], *, what: str) -> Any:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{what}: {exc}") from None
+
+
+@functools.lru_cache(maxsize=256)
+def _fields_and_hints(cls: type) -> tuple[dict[str, dataclasses.Field], dict[str, Any]]:
+    """The init fields and resolved type hints of a config class (resolving them is slow)."""
+    return {f.name: f for f in dataclasses.fields(cls) if f.init}, typing.get_type_hints(cls)
 
 
 _NONE = {"none", "null"}

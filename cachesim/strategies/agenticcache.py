@@ -16,6 +16,14 @@ LLM about its pending decision, without waiting. When the answer arrives:
   and lowers the entry of the plan that was running at the query; if the agent is still on that
   decision with a wrong plan, the plan is replaced by the answer (``replacement``).
 
+Re-decisions. A wrong plan changes nothing in the model (the task state stays the pending
+decision's reference state), so the decision after it sees the same inputs that produced it.
+By default the context stays the agent's last reference plans (``context="reference"``: a wrong
+plan, like a failed one, is not part of the plan history; ``"executed"`` appends it as the
+paper's TDW-MAT agent does) and a plan type that already ran wrong for the pending decision is
+not predicted again for it (``retry_wrong=False``): in the environment, running it would have
+consumed it (the room explored, the target reached). With every candidate used up, a miss.
+
 Suppression: after a confirmation of the running plan no further query is sent until that plan
 ends (``confirm_suppression``); after a correction about a decision none is sent until that
 decision is done (``correction_suppression``).
@@ -23,20 +31,27 @@ decision is done (``correction_suppression``).
 Ablations: ``updates=False`` freezes the cache (no insert, confirmation or correction);
 ``replacement=False`` never replaces a running plan; with both off no background query is sent
 (the paper's static cache).
+
+:func:`cachesim.engine.fast.run_agenticcache` inlines this strategy (with the built-in policies)
+for speed; a change here must be made there too (``tests/test_engine_fast.py`` compares them).
 """
 
 from __future__ import annotations
 
-import statistics
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
+from cachesim.engine.fast import run_agenticcache
 from cachesim.engine.sim import ACTIVE, K_MISS, K_RIGHT, K_WRONG, Query, Sim
 from cachesim.errors import ConfigError
+from cachesim.policies.agenticcache import NgramCache, Oracle
 from cachesim.policies.base import MISS, Policy
 from cachesim.strategies.base import STRATEGIES, Strategy
 
 MISS_Q, BACKGROUND = 1, 2
+CONTEXTS = ("reference", "executed")
 
 
 @STRATEGIES.register("agenticcache")
@@ -52,8 +67,12 @@ class AgenticCacheStrategyConfig:
     confirm_suppression: bool = True
     correction_suppression: bool = True
     reuse_inflight: bool = True
+    context: str = "reference"
+    retry_wrong: bool = False
 
     def __post_init__(self) -> None:
+        if self.context not in CONTEXTS:
+            raise ConfigError(f"agenticcache strategy: context must be one of {CONTEXTS}; got {self.context!r}")
         if self.query_period is not None and self.query_period < 1:
             raise ConfigError(f"agenticcache strategy: query_period must be >= 1 step or None; got {self.query_period!r}")
         if not self.period_factor > 0:
@@ -72,6 +91,8 @@ class AgenticCacheStrategy(Strategy):
         self.cfg = cfg
         self.policy = policy
         self.background = cfg.updates or cfg.replacement
+        self.executed_ctx = cfg.context == "executed"
+        self.exclude = not cfg.retry_wrong
 
     def begin(self, sim: Sim) -> None:
         d = sim.data
@@ -84,12 +105,14 @@ class AgenticCacheStrategy(Strategy):
         self.corrected_row = [-1] * n
         self.miss_ctx = [0] * n
         self.forced = [-1] * n
+        self.tried_row = [-1] * n
+        self.tried = [0] * n
+        self.pol_exclude = bool(getattr(self.policy, "accepts_exclude", False))
         self.undo = sim.cfg.undo_steps
         if self.cfg.query_period is not None:
             self.period = self.cfg.query_period
         else:
-            durs = [x for x in d.dur if x > 0]
-            self.period = max(1, int(round(self.cfg.period_factor * statistics.median(durs)))) if durs else 1
+            self.period = max(1, int(round(self.cfg.period_factor * d.median_dur))) if d.median_dur > 0 else 1
         if self.background:
             for a in range(n):
                 sim.timer(a, self.period, 0)
@@ -97,17 +120,29 @@ class AgenticCacheStrategy(Strategy):
     def cache_size(self, agent: int) -> int:
         return self.policy.size(agent)
 
+    def fused(self) -> Callable[[Sim], None] | None:
+        if type(self) is not AgenticCacheStrategy or type(self.policy) not in (NgramCache, Oracle):
+            return None
+        return functools.partial(run_agenticcache, oracle=type(self.policy) is Oracle)
+
     def entry_bytes(self) -> int:
         return self.policy.entry_bytes()
 
     def _run(self, sim: Sim, a: int, ctx: int, t: int) -> None:
         self.ctx_used[a] = ctx
         self.confirmed[a] = False
-        self.policy.executed(a, t)
-        if t == self.ptype[sim.pending[a]]:
+        r = sim.pending[a]
+        if t == self.ptype[r]:
+            self.policy.executed(a, t)
             sim.run_reference(a)
-        else:
-            sim.run_wrong(a, t)
+            return
+        if self.executed_ctx:
+            self.policy.executed(a, t)
+        if self.tried_row[a] != r:
+            self.tried_row[a] = r
+            self.tried[a] = 0
+        self.tried[a] |= 1 << t
+        sim.run_wrong(a, t)
 
     def on_decision(self, sim: Sim, a: int) -> None:
         if self.forced[a] != -1:
@@ -117,7 +152,15 @@ class AgenticCacheStrategy(Strategy):
         r = sim.pending[a]
         policy = self.policy
         ctx = policy.context(a)
-        t = policy.predict(a, ctx, r)
+        ex = self.tried[a] if self.exclude and self.tried_row[a] == r else 0
+        if not ex:
+            t = policy.predict(a, ctx, r)
+        elif self.pol_exclude:
+            t = policy.predict(a, ctx, r, ex)
+        else:
+            t = policy.predict(a, ctx, r)
+            if t != MISS and (ex >> t) & 1:
+                t = MISS
         if t != MISS:
             sim.log_decision(a, K_RIGHT if t == self.ptype[r] else K_WRONG, t)
             self._run(sim, a, ctx, t)

@@ -13,6 +13,8 @@ A strategy reacts to the engine's events for one episode (:class:`~cachesim.engi
 ``on_timer(sim, agent, tag)``       a timer it set with ``sim.timer`` fired
 ``on_plan_end(sim, agent, right, interrupted)``  a plan ended (before the next decision)
 ``cache_size(agent)``, ``entry_bytes()``  its cache, if it has one (for the footprint metric)
+``fused()``                         a loop that replays an episode exactly as ``Sim.run`` does
+                                    with these handlers, only faster, or None (the default)
 
 A plug-in is a frozen config dataclass registered in :data:`STRATEGIES` with
 ``build(policy) -> Strategy``; ``uses_policy`` says whether it takes a policy and
@@ -21,6 +23,7 @@ A plug-in is a frozen config dataclass registered in :data:`STRATEGIES` with
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import ClassVar
 
 from cachesim.engine.sim import Query, Sim
@@ -52,6 +55,11 @@ class Strategy:
 
     def entry_bytes(self) -> int:
         return 0
+
+    def fused(self) -> Callable[[Sim], None] | None:
+        """A replacement for ``Sim.run`` with this strategy's handlers inlined (same results),
+        or None."""
+        return None
 
 
 STRATEGIES: Registry[type] = Registry("strategy")

@@ -2,13 +2,16 @@
 
 A decision whose reference has no recorded LLM call (the planner decided without one) runs
 without waiting, so that on an unmodified trace the strategy spends exactly the trace's tokens.
+:func:`cachesim.engine.fast.run_sync` inlines it; change both (``tests/test_engine_fast.py``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
+from cachesim.engine.fast import run_sync
 from cachesim.engine.sim import K_FREE, K_MISS, Query, Sim
 from cachesim.strategies.base import STRATEGIES, Strategy
 
@@ -41,3 +44,6 @@ class SyncStrategy(Strategy):
 
     def on_answer(self, sim: Sim, q: Query) -> None:
         sim.run_reference(q.agent)
+
+    def fused(self) -> Callable[[Sim], None] | None:
+        return run_sync if type(self) is SyncStrategy else None
