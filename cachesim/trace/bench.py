@@ -70,3 +70,22 @@ def ingest(paths, repeat: int = 5) -> IngestResult:
     if counts["raw"] != counts["ours"]:
         raise RuntimeError(f"readers disagree on the message count: mcap {counts['raw']}, ours {counts['ours']}")
     return IngestResult(len(files), counts["ours"], best["ours"], best["raw"])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m cachesim.trace.bench [TRACES...]``: print the ingest table."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m cachesim.trace.bench", description=__doc__)
+    parser.add_argument("paths", nargs="*", default=["traces"], help="trace files or directories (default: traces)")
+    parser.add_argument("--repeat", type=int, default=7)
+    args = parser.parse_args(argv)
+    r = ingest(args.paths, repeat=args.repeat)
+    print(f"ingest (best of {args.repeat})                 files  messages      s  messages/s   ratio")
+    print(f"  cachesim read_episodes -> columns {r.files:6d} {r.messages:9d} {r.ours_s:6.3f} {r.ours_rate:11,.0f}  {r.ratio:6.2f}")
+    print(f"  mcap StreamReader, raw records    {r.files:6d} {r.messages:9d} {r.mcap_raw_s:6.3f} {r.mcap_rate:11,.0f}    1.00")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
