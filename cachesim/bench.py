@@ -11,7 +11,9 @@ first replay (it also builds the episodes' integer views and compiles the warm s
 sweep over the same episodes sees), ``frames`` the same when every result frame (summary,
 episodes, events, plans) is also built (they are built when first read), ``no log`` without
 the event log. ``--generic`` times the generic engine instead of the fused loops
-(:mod:`cachesim.engine.fast`).
+(:mod:`cachesim.engine.fast`). ``agenticcache`` runs as a compiled kernel
+(:mod:`cachesim.engine.jit`); its one-time compilation (or load from numba's on-disk cache) is
+done and reported before any timing.
 """
 
 from __future__ import annotations
@@ -67,6 +69,11 @@ def main(argv: list[str] | None = None) -> int:
         groups = [(ev, resolve_warm_start(tr, 2) if tr else None) for ev, tr in groups]
         n_eps = sum(len(ev) for ev, _ in groups)
         print(f"{n_eps} episodes from {where}; delay {args.delay}; best of {args.repeat}")
+        if not args.generic and groups and groups[0][0]:
+            t0 = time.perf_counter()
+            replay(groups[0][0][:1], strategy="agenticcache", delay=args.delay, seed=0, prefill=groups[0][1])
+            print(f"agenticcache kernel: {time.perf_counter() - t0:.2f} s to compile or load (once per process; "
+                  "compiled once per install, then cached by numba)")
         print(f"{'strategy':13s} {'decisions':>9s} {'first/s':>10s} {'best/s':>10s} {'frames/s':>10s} {'no log/s':>10s}")
         for name in [x.strip() for x in args.strategy.split(",") if x.strip()]:
             def run_all(record: bool = True, frames: bool = False, name: str = name) -> tuple[float, int]:

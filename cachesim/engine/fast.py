@@ -10,6 +10,13 @@ for bit; ``tests/test_engine_fast.py`` checks that on the golden episodes and th
 Nothing here imports a policy or a strategy. What they save is Python's per-call cost: one decision of the generic engine is a dozen method
 calls (engine, strategy, policy), here it is a few lines of the loop.
 
+``agenticcache`` goes one step further: :func:`run_agenticcache` hands the episode to the
+compiled kernel of :mod:`cachesim.engine.jit` (numba) with the generators' draws taken in
+advance, in the order the Python loop takes them, and writes the kernel's end state back into
+the :class:`Sim` and the policy. It falls back to the Python loop
+(:func:`run_agenticcache_py`) for a delay model whose latencies depend on the replay's own
+timing (``queue``, or one registered outside :mod:`cachesim.delay`) and for a scoring function.
+
 Any change to the semantics of :mod:`cachesim.engine.sim`, :mod:`cachesim.strategies.sync`,
 :mod:`cachesim.strategies.agenticcache` or :class:`cachesim.policies.agenticcache.NgramCache`
 must be made here too; the equality tests fail otherwise.
@@ -17,11 +24,15 @@ must be made here too; the equality tests fail otherwise.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
+import weakref
 from typing import Any
 
-from cachesim.engine.data import row_tokens
+import numpy as np
+
+from cachesim.engine.data import US, EpisodeData, row_tokens
 from cachesim.engine.sim import (
     ACTIVE,
     BLOCKED,
@@ -298,14 +309,14 @@ def _store(sim: Sim, now: int, running: bool, anchor_t: int, anchor_s: int, paus
     sim.n_active, sim.n_blocked, sim.n_done = n_active, n_blocked, n_done
 
 
-def run_agenticcache(sim: Sim, oracle: bool = False) -> None:
+def run_agenticcache_py(sim: Sim, oracle: bool = False) -> None:
     """:class:`~cachesim.strategies.agenticcache.AgenticCacheStrategy` with an
     :class:`~cachesim.policies.agenticcache.NgramCache` policy (``oracle``: the
-    :class:`~cachesim.policies.agenticcache.Oracle`) on :meth:`Sim.run`, fused."""
+    :class:`~cachesim.policies.agenticcache.Oracle`) on :meth:`Sim.run`, fused in Python; the
+    strategy's ``begin`` has been called."""
     d = sim.data
     n_agents = sim.n_agents
     strat = sim.strategy
-    strat.begin(sim)
     cfg = strat.cfg
     policy = strat.policy
     updates = cfg.updates
@@ -783,3 +794,456 @@ def run_agenticcache(sim: Sim, oracle: bool = False) -> None:
     _store(sim, now, running, anchor_t, anchor_s, paused_step, seq, n_active, n_blocked, n_done)
     sim.end_us = now
     sim.end_step = (anchor_s - ((anchor_t - now) // sps)) if running else paused_step
+
+
+def run_agenticcache(sim: Sim, oracle: bool = False) -> None:
+    """:class:`~cachesim.strategies.agenticcache.AgenticCacheStrategy` with an
+    :class:`~cachesim.policies.agenticcache.NgramCache` policy (``oracle``: the
+    :class:`~cachesim.policies.agenticcache.Oracle`) on :meth:`Sim.run`: the compiled kernel
+    (:mod:`cachesim.engine.jit`) where the delay model's draws can be passed to it (every
+    built-in delay model but ``queue``) and the scoring is built in, else the fused Python loop."""
+    sim.strategy.begin(sim)
+    if not _run_compiled(sim, oracle):
+        run_agenticcache_py(sim, oracle)
+
+
+# ---- the compiled kernel: its inputs, and the Sim's state from its outputs ---------------------
+
+_TABLES: dict[int, tuple[weakref.ref, dict[Any, Any]]] = {}
+"""id(episode data) -> per-episode arrays of the kernel, while the data lives."""
+_SEEDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""compiled warm start -> {role: (seed rows, lo, hi)}."""
+
+INITIAL_CAPACITY: dict[str, int] = {}
+"""Overrides of the kernel's first buffer sizes (tests set them tiny to exercise the regrowth)."""
+
+
+def _tables(d: EpisodeData) -> dict[Any, Any]:
+    hit = _TABLES.get(id(d))
+    if hit is not None and hit[0]() is d:
+        return hit[1]
+    i64 = np.int64
+    td_off = np.zeros(d.n_types + 1, dtype=i64)
+    for t, lst in enumerate(d.type_durs):
+        td_off[t + 1] = td_off[t] + len(lst)
+    t = {
+        "ptype": np.asarray(d.ptype, dtype=i64),
+        "dur": np.asarray(d.dur, dtype=i64),
+        "gap": np.asarray(d.gap, dtype=i64),
+        "subgoals": np.asarray(d.subgoals, dtype=i64),
+        "td_off": td_off,
+        "td_val": np.asarray([x for lst in d.type_durs for x in lst], dtype=i64),
+        "avail": np.asarray(d.avail, dtype=i64),
+        "all_avail": np.full(d.n_rows, d.all_types_mask, dtype=i64),
+        "no_fields": np.zeros((d.n_rows, 0), dtype=i64),
+    }
+    key = id(d)
+    _TABLES[key] = (weakref.ref(d, lambda _r, k=key: _TABLES.pop(k, None)), t)
+    return t
+
+
+def _tokens(d: EpisodeData, tables: dict[Any, Any], model: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row, the tokens and calls a query answered by ``model`` is charged."""
+    key = ("tokens", model)
+    tok = tables.get(key)
+    if tok is None:
+        other = model != d.planner_model
+        rows = [row_tokens(d, r, model) if (other or not d.n_calls[r]) else (d.in_tok[r], d.out_tok[r], d.n_calls[r])
+                for r in range(d.n_rows)]
+        arr = np.asarray(rows, dtype=np.int64).reshape(d.n_rows, 3)
+        tok = tables[key] = (arr[:, 0].copy(), arr[:, 1].copy(), arr[:, 2].copy())
+    return tok
+
+
+def _seed_arrays(comp: Any, role: Any, n_fields: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A role's warm start in the order its cache's dict holds it: rows (ctx, next, count,
+    observations), their lo and hi bounds."""
+    per = _SEEDS.get(comp)
+    if per is None:
+        per = _SEEDS[comp] = {}
+    got = per.get(role)
+    if got is None:
+        template = comp.roles[role][0]
+        rows, lo, hi = [], [], []
+        for ctx, group in template.items():
+            for e in group:
+                rows.append((ctx, e[0], e[1], e[7]))
+                lo.append(e[2])
+                hi.append(e[3])
+        got = per[role] = (np.asarray(rows, dtype=np.int64).reshape(len(rows), 4),
+                           np.asarray(lo, dtype=np.int64).reshape(len(rows), n_fields),
+                           np.asarray(hi, dtype=np.int64).reshape(len(rows), n_fields))
+    return got
+
+
+class _Latencies:
+    """The delay model's latencies as the kernel reads them: standard normals (lognormal),
+    the latency of each query in turn (constant, empirical), or per row (recorded, ttft+tpot)."""
+
+    def __init__(self, delay: Any, d: EpisodeData, model: str) -> None:
+        from cachesim import delay as dm
+        from cachesim.engine import jit
+        from cachesim.llm_models import get_model
+
+        self.delay = delay
+        self.model = model
+        self.mu = self.sigma = 0.0
+        kind = type(delay)
+        if kind is dm._Lognormal:
+            ln = get_model(model).latency[delay.family]
+            med = delay.median_s if delay.median_s is not None else ln.median
+            sig = delay.sigma if delay.sigma is not None else ln.sigma
+            self.mu, self.sigma = math.log(med * US), float(sig)
+            self.kind = jit.LAT_NORMAL
+            z = delay.z
+            self.values = z.buf[z.i:]
+        elif kind is dm._Empirical or kind is dm._Constant:
+            self.kind = jit.LAT_SEQ
+            self.values = []
+        elif kind is dm._Recorded or kind is dm._TtftTpot:
+            self.kind = jit.LAT_ROW
+            self.values = [delay.sample(0, 0, r, model) for r in range(d.n_rows)]
+        else:
+            self.kind = -1
+            self.values = []
+        self.array = np.asarray(self.values, dtype=np.float64)
+
+    def grow(self, at_least: int) -> None:
+        from cachesim.engine import jit
+        while len(self.values) < at_least:
+            if self.kind == jit.LAT_NORMAL:
+                self.values = self.values + self.delay.z.rng.standard_normal(64).tolist()
+            else:
+                self.values = self.values + [self.delay.sample(0, 0, 0, self.model) for _ in range(64)]
+        self.array = np.asarray(self.values, dtype=np.float64)
+
+
+class _Uniforms:
+    """A generator's uniforms in blocks of 64, as the Python engine draws them."""
+
+    def __init__(self, get_rng: Any, blocks: int) -> None:
+        self.get_rng = get_rng
+        self.parts: list[np.ndarray] = [get_rng().random(64) for _ in range(blocks)]
+        self.array = self.parts[0] if len(self.parts) == 1 else np.concatenate(self.parts) if self.parts else np.zeros(0)
+
+    def grow(self) -> None:
+        self.parts.append(self.get_rng().random(64))
+        self.array = np.concatenate(self.parts)
+
+
+_CAP_DEFAULTS = {"heap": 16, "query": 16, "log": 16, "exec": 16, "entry": 16}
+
+
+class _Static:
+    """What the kernel reads of one (episode, warm start, configuration): the knobs, the warm
+    start as arrays and the engine's start state (copied for every run)."""
+
+    __slots__ = ("comp", "K", "M", "clock", "seeds_i", "seeds_lo", "seeds_hi", "seed_off", "n_seeds", "pavail",
+                 "tokens", "S0", "A0", "HS0", "G0", "NENT0", "NCONF0", "NCAND0", "n_caches", "mod")
+
+
+def _static(sim: Sim, oracle: bool, tables: dict[Any, Any]) -> _Static | None:
+    from cachesim.engine import jit  # numba is imported on the first compiled replay
+    strat = sim.strategy
+    policy = strat.policy
+    d = sim.data
+    if not oracle and policy.mode == 3:
+        return None
+    comp = None if oracle else policy._compile(d)
+    model = sim.target_model
+    key = ("static", oracle, None if oracle else (id(comp), policy.cfg), strat.cfg, sim.cfg, model,
+           tuple(sim.step_heap), sim.seq)
+    st = tables.get(key)
+    if st is not None and (oracle or st.comp() is comp):
+        return st
+    st = _Static()
+    st.comp = None if oracle else weakref.ref(comp)
+    i64 = np.int64
+    n_agents = sim.n_agents
+    cfg = strat.cfg
+    if oracle:
+        n_caches, mod, B = 1, 1, 1
+        M = tables["no_fields"]
+        clock = np.zeros(0, dtype=i64)
+        cache_of = [0] * n_agents
+        ctx0 = [0] * n_agents
+        seeds = [(np.zeros((0, 4), dtype=i64), np.zeros((0, 0), dtype=i64), np.zeros((0, 0), dtype=i64))]
+        nconf0 = np.zeros((1, max(1, d.n_types)), dtype=i64)
+        ncand0 = nconf0.copy()
+        mode = by_available = capacity = lfu = tick = 0
+        min_obs = 1
+        pavail = tables["avail"]
+    else:
+        M = np.ascontiguousarray(comp.M, dtype=i64) if comp.M.shape[1] else tables["no_fields"]
+        nf = M.shape[1]
+        clock = np.zeros(nf, dtype=i64)
+        for i in comp.clock:
+            clock[i] = 1
+        cache_of = policy.cache_of
+        ctx0 = policy.ctx
+        roles: list[Any] = [None] if policy.cfg.shared else list(d.roles)
+        seeds = [_seed_arrays(comp, role, nf) for role in roles]
+        n_caches = len(roles)
+        mod, B = policy.mod, policy.B
+        nconf0 = np.asarray(policy.nconf, dtype=i64).reshape(n_caches, d.n_types)
+        ncand0 = np.asarray(policy.ncand, dtype=i64).reshape(n_caches, d.n_types)
+        mode = policy.mode
+        by_available = int(policy.by_available)
+        capacity = policy.capacity
+        lfu = int(policy.lfu)
+        min_obs = policy.min_obs
+        tick = policy.tick
+        pavail = tables["avail"] if policy.cfg.respect_available else tables["all_avail"]
+    nf = M.shape[1]
+    seed_off = np.zeros(n_caches + 1, dtype=i64)
+    for c, sd in enumerate(seeds):
+        seed_off[c + 1] = seed_off[c] + sd[0].shape[0]
+    st.n_seeds = n_seeds = int(seed_off[-1])
+    st.seeds_i = np.ascontiguousarray(np.concatenate([sd[0] for sd in seeds]))
+    st.seeds_lo = np.ascontiguousarray(np.concatenate([sd[1] for sd in seeds]).reshape(n_seeds, nf))
+    st.seeds_hi = np.ascontiguousarray(np.concatenate([sd[2] for sd in seeds]).reshape(n_seeds, nf))
+    st.seed_off = seed_off
+    st.M, st.clock, st.pavail = M, clock, pavail
+    st.tokens = _tokens(d, tables, model)
+    st.n_caches, st.mod = n_caches, mod
+    K = np.zeros(jit.N_KNOBS, dtype=i64)
+    K[jit.K_N_AGENTS] = n_agents
+    K[jit.K_N_TYPES] = d.n_types
+    K[jit.K_WORLD] = int(sim.world)
+    K[jit.K_SPS] = sim.sps_us
+    K[jit.K_BUDGET] = sim.budget
+    K[jit.K_RECORD] = int(sim.record)
+    K[jit.K_ORACLE] = int(oracle)
+    K[jit.K_UPDATES] = int(cfg.updates)
+    K[jit.K_REPLACEMENT] = int(cfg.replacement)
+    K[jit.K_CONFIRM_SUPP] = int(cfg.confirm_suppression)
+    K[jit.K_CORRECT_SUPP] = int(cfg.correction_suppression)
+    K[jit.K_REUSE] = int(cfg.reuse_inflight)
+    K[jit.K_EXECUTED_CTX] = int(strat.executed_ctx)
+    K[jit.K_EXCLUDE] = int(strat.exclude)
+    K[jit.K_PERIOD] = strat.period
+    K[jit.K_UNDO] = strat.undo
+    K[jit.K_B] = B
+    K[jit.K_MOD] = mod
+    K[jit.K_MODE] = mode
+    K[jit.K_BY_AVAILABLE] = by_available
+    K[jit.K_CAPACITY] = capacity
+    K[jit.K_LFU] = lfu
+    K[jit.K_MIN_OBS] = min_obs
+    K[jit.K_MAX_EVENTS] = sim.cfg.max_events
+    K[jit.K_N_CACHES] = n_caches
+    st.K = K
+    S = np.zeros(jit.N_STATE, dtype=i64)
+    S[jit.NOW] = sim.now
+    S[jit.RUNNING] = int(sim.running)
+    S[jit.ANCHOR_T] = sim.anchor_t
+    S[jit.ANCHOR_S] = sim.anchor_s
+    S[jit.PAUSED] = sim.paused_step
+    S[jit.SEQ] = sim.seq
+    S[jit.N_ACTIVE] = sim.n_active
+    S[jit.N_BLOCKED] = sim.n_blocked
+    S[jit.N_DONE] = sim.n_done
+    S[jit.TICK] = tick
+    S[jit.HS_N] = len(sim.step_heap)
+    st.S0 = S
+    A = np.zeros((n_agents, jit.N_AGENT_STATE), dtype=i64)
+    A[:, jit.A_STATUS] = sim.status
+    A[:, jit.A_PENDING] = sim.pending
+    A[:, jit.A_ROW_END] = sim.row_end
+    A[:, jit.A_VER] = sim.ver
+    A[:, jit.A_PTYPE] = sim.p_type
+    A[:, jit.A_PRIGHT] = sim.p_right
+    A[:, jit.A_PSTART] = sim.p_start
+    A[:, jit.A_PEND] = sim.p_end
+    A[:, jit.A_BLOCK_Q] = -1
+    A[:, jit.A_CUR_KIND] = sim.cur_kind
+    A[:, jit.A_LAST_EV] = -1
+    A[:, jit.A_CTX] = ctx0
+    A[:, jit.A_INFLIGHT] = -1
+    A[:, jit.A_CORRECTED_ROW] = -1
+    A[:, jit.A_FORCED] = -1
+    A[:, jit.A_TRIED_ROW] = -1
+    A[:, jit.A_CACHE] = cache_of
+    st.A0 = A
+    st.HS0 = np.asarray(sim.step_heap, dtype=i64).reshape(len(sim.step_heap), 6)
+    st.G0 = np.full((3, n_caches, mod), -1, dtype=i64)
+    st.NENT0 = np.diff(seed_off)
+    st.NCONF0, st.NCAND0 = nconf0, ncand0
+    tables[key] = st
+    return st
+
+
+def _run_compiled(sim: Sim, oracle: bool) -> bool:
+    """Replay ``sim`` with the kernel; False (nothing done) where it does not apply."""
+    from cachesim.engine import jit  # numba is imported on the first compiled replay
+    if sim.now or sim.wall_heap or sim.ev or sim.pl:
+        return False
+    d = sim.data
+    lat = _Latencies(sim.delay, d, sim.target_model)
+    if lat.kind < 0:
+        return False
+    tables = _tables(d)
+    st = _static(sim, oracle, tables)
+    if st is None:
+        return False
+    policy = sim.strategy.policy
+    n_agents = sim.n_agents
+    n_rows = d.n_rows
+    i64 = np.int64
+    K = st.K.copy()
+    K[jit.K_LAT_KIND] = lat.kind
+    caps = {k: INITIAL_CAPACITY.get(k, v) for k, v in _CAP_DEFAULTS.items()}
+    cap_heap = max(caps["heap"], 4 * n_agents + st.HS0.shape[0])
+    cap_query = max(caps["query"], 2 * n_rows)
+    cap_log = max(caps["log"], 2 * n_rows)
+    cap_exec = max(caps["exec"], 2 * n_rows)
+    cap_entry = max(caps["entry"], st.n_seeds + 2 * n_rows)
+    small = bool(INITIAL_CAPACITY)
+    if lat.kind != jit.LAT_ROW and not small:
+        lat.grow(min(n_rows, 192))
+    pol_u = _Uniforms(lambda: policy.rng, 0 if oracle or small else 1)
+    dur_u = _Uniforms(lambda: sim.rngs["durations"], 0 if oracle or small else 1)
+    q_in, q_out, q_nc = st.tokens
+    record = sim.record
+    n_hs0 = st.HS0.shape[0]
+    nf = st.M.shape[1]
+    while True:
+        S = st.S0.copy()
+        A = st.A0.copy()
+        C = np.zeros((n_agents, jit.N_COUNTERS), dtype=i64)
+        HS = np.zeros((cap_heap, 6), dtype=i64)
+        HS[:n_hs0] = st.HS0
+        HW = np.zeros((cap_heap, 3), dtype=i64)
+        Q = np.zeros((cap_query, 8), dtype=i64)
+        EX = np.zeros((n_agents, cap_exec), dtype=i64)
+        EV = np.zeros((cap_log if record else 0, 8), dtype=i64)
+        PL = np.zeros((cap_log if record else 0, 7), dtype=i64)
+        EI = np.zeros((cap_entry, 10), dtype=i64)
+        ELO = np.zeros((cap_entry, nf), dtype=i64)
+        EHI = np.zeros((cap_entry, nf), dtype=i64)
+        G = st.G0.copy()
+        NENT = st.NENT0.copy()
+        NCONF = st.NCONF0.copy()
+        NCAND = st.NCAND0.copy()
+        jit.agenticcache_kernel(
+            K, S, A, C, HS, HW, Q, EX, EV, PL, EI, ELO, EHI, G[0], G[1], G[2], NENT, NCONF, NCAND, st.M, st.clock,
+            st.seeds_i, st.seeds_lo, st.seeds_hi, st.seed_off, tables["ptype"], tables["dur"], tables["gap"],
+            tables["subgoals"], tables["td_off"], tables["td_val"], st.pavail, tables["avail"], q_in, q_out, q_nc,
+            lat.array, lat.mu, lat.sigma, pol_u.array, dur_u.array, 0.0 if oracle else float(policy.min_share))
+        err = int(S[jit.ERR])
+        if err < jit.NEED:
+            break
+        need = err - jit.NEED
+        if need == jit.R_LAT:
+            lat.grow(len(lat.values) + 64)
+        elif need == jit.R_POLICY_U:
+            pol_u.grow()
+        elif need == jit.R_DUR_U:
+            dur_u.grow()
+        elif need == jit.R_HEAP:
+            cap_heap *= 2
+        elif need == jit.R_QUERY:
+            cap_query *= 2
+        elif need in (jit.R_EV, jit.R_PL):
+            cap_log *= 2
+        elif need == jit.R_EXEC:
+            cap_exec *= 2
+        else:
+            cap_entry *= 2
+    if err:
+        episode = d.info.episode_id
+        if err == jit.E_MAX_EVENTS:
+            raise CachesimError(f"episode {episode!r}: more than {sim.cfg.max_events} events; a strategy never lets time advance")
+        if err == jit.E_ALL_WAIT:
+            raise CachesimError(f"episode {episode!r}: every agent waits and no answer is in flight")
+        if err == jit.E_NOTHING_SCHEDULED:
+            raise CachesimError(f"episode {episode!r}: an agent is active with nothing scheduled")
+        v = int(S[jit.ERRV])
+        if err == jit.E_ALREADY_BLOCKED:
+            raise CachesimError(f"agent {v} is already waiting on the LLM")
+        raise CachesimError(f"delay model returned a negative latency {v!r}")
+    _write_back(sim, oracle, S, A, C, EV, PL, EI, ELO, EHI, G[0], NENT, NCONF, NCAND)
+    return True
+
+
+def _write_back(sim: Sim, oracle: bool, S: np.ndarray, A: np.ndarray, C: np.ndarray, EV: np.ndarray, PL: np.ndarray,
+                EI: np.ndarray, ELO: np.ndarray, EHI: np.ndarray, GH: np.ndarray, NENT: np.ndarray,
+                NCONF: np.ndarray, NCAND: np.ndarray) -> None:
+    """The Sim's (and the policy's) state and logs after the kernel, as the Python loop leaves them."""
+    from cachesim.engine import jit  # numba is imported on the first compiled replay
+    sv = S.tolist()
+    sim.now = sv[jit.NOW]
+    sim.running = bool(sv[jit.RUNNING])
+    sim.anchor_t, sim.anchor_s, sim.paused_step = sv[jit.ANCHOR_T], sv[jit.ANCHOR_S], sv[jit.PAUSED]
+    sim.seq = sv[jit.SEQ]
+    sim.n_active, sim.n_blocked, sim.n_done = sv[jit.N_ACTIVE], sv[jit.N_BLOCKED], sv[jit.N_DONE]
+    sim.end_us, sim.end_step = sv[jit.END_US], sv[jit.END_STEP]
+    sim.finished_by_budget = bool(sv[jit.BY_BUDGET])
+    cols = A.T.tolist()
+    sim.status = cols[jit.A_STATUS]
+    sim.pending = cols[jit.A_PENDING]
+    sim.ver = cols[jit.A_VER]
+    sim.p_type = cols[jit.A_PTYPE]
+    sim.p_right = [bool(x) for x in cols[jit.A_PRIGHT]]
+    sim.p_start = cols[jit.A_PSTART]
+    sim.p_end = cols[jit.A_PEND]
+    sim.block_us = cols[jit.A_BLOCK_US]
+    sim.cur_kind = cols[jit.A_CUR_KIND]
+    sim.last_ev = cols[jit.A_LAST_EV]
+    cv = C.T.tolist()
+    for name, idx in (("c_decisions", jit.C_DECISIONS), ("c_right", jit.C_RIGHT), ("c_wrong", jit.C_WRONG),
+                      ("c_miss", jit.C_MISS), ("c_wait_us", jit.C_WAIT), ("c_miss_wait_us", jit.C_MISS_WAIT),
+                      ("c_calls", jit.C_CALLS), ("c_right_steps", jit.C_RIGHT_STEPS),
+                      ("c_wrong_steps", jit.C_WRONG_STEPS), ("c_undo_steps", jit.C_UNDO_STEPS),
+                      ("c_subgoals", jit.C_SUBGOALS), ("c_replaced", jit.C_REPLACED)):
+        lst = getattr(sim, name)
+        for a, v in enumerate(cv[idx]):
+            lst[a] += v
+    c_max = sim.c_entries_max
+    for a, v in enumerate(cv[jit.C_ENTRIES_MAX]):
+        if v > c_max[a]:
+            c_max[a] = v
+    tok = sim.tokens.get(sim.target_model)
+    if tok is None:
+        tok = sim.tokens[sim.target_model] = [[0] * sim.n_agents, [0] * sim.n_agents]
+    for a in range(sim.n_agents):
+        tok[0][a] += cv[jit.C_TOK_IN][a]
+        tok[1][a] += cv[jit.C_TOK_OUT][a]
+        extra = sim.c_extra[a]
+        for key, idx in (("confirmations", jit.C_CONFIRMATIONS), ("corrections", jit.C_CORRECTIONS),
+                         ("replacements", jit.C_REPLACEMENTS)):
+            v = cv[idx][a]
+            if v:
+                extra[key] = extra.get(key, 0) + v
+    if sim.record:
+        n_ev = sv[jit.N_EV]
+        if n_ev:
+            ev = EV[:n_ev].T.tolist()
+            sim.ev.extend(zip(*ev[:7], strict=True))
+            sim.ev_wait.extend(ev[7])
+        n_pl = sv[jit.N_PL]
+        if n_pl:
+            pl = PL[:n_pl].T.tolist()
+            pl[3] = [x != 0 for x in pl[3]]
+            sim.pl.extend(zip(*pl, strict=True))
+    if not oracle:
+        policy = sim.strategy.policy
+        policy.n = NENT.tolist()
+        policy.nconf = NCONF.tolist()
+        policy.ncand = NCAND.tolist()
+        policy.tick = sv[jit.TICK]
+        policy.ctx = cols[jit.A_CTX]
+        policy.final_entries = functools.partial(_entries, policy.cache_of, EI, ELO, EHI, GH)
+
+
+def _entries(cache_of: list[int], EI: np.ndarray, ELO: np.ndarray, EHI: np.ndarray, GH: np.ndarray,
+             agent: int) -> list[tuple[int, int, int, list[int], list[int]]]:
+    """:meth:`NgramCache.entries` of an agent from the kernel's final cache."""
+    c = cache_of[agent]
+    out = []
+    for ctx in range(GH.shape[1]):
+        e = int(GH[c, ctx])
+        while e != -1:
+            out.append((ctx, int(EI[e, 0]), int(EI[e, 1]), ELO[e].tolist(), EHI[e].tolist()))
+            e = int(EI[e, 6])
+    return out

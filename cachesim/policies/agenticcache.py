@@ -203,6 +203,7 @@ class NgramCache:
             self._new_cache(comp, role)
         self.unknown_seeds = comp.unknown_seeds
         self.ctx = [start_ctx] * n_agents
+        self.final_entries: Callable[[int], list] | None = None
         self._u: list[float] = []
         self._ui = 0
         self.rng = rng
@@ -526,7 +527,10 @@ class NgramCache:
         return self.field_bytes
 
     def entries(self, agent: int) -> list[tuple[int, int, int, list[int], list[int]]]:
-        """The agent's cache as ``(context, next, count, lo, hi)`` rows (for inspection)."""
+        """The agent's cache as ``(context, next, count, lo, hi)`` rows (for inspection); after
+        a compiled replay (:mod:`cachesim.engine.jit`), its cache at the end of the episode."""
+        if self.final_entries is not None:
+            return self.final_entries(agent)
         out = []
         for ctx, group in sorted(self.groups[self.cache_of[agent]].items()):
             for e in group:
