@@ -1,0 +1,55 @@
+"""The bundled corpus under traces/: valid, summarised by `cachesim info`, and exactly what
+`make traces` regenerates."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from cachesim.cli import main
+from cachesim.synth.bundle import build_bundle
+from cachesim.trace import trace_paths
+from cachesim.trace.validate import validate_file
+
+TRACES = Path(__file__).resolve().parent.parent / "traces"
+SYNTH = ("tdw-mat", "tdw-cook", "tdw-game", "behavior-1k")
+
+
+def test_every_bundled_trace_is_valid():
+    files = trace_paths(TRACES)
+    assert len(files) >= 4 * 3 * 5
+    problems = [str(p) for f in files for p in validate_file(str(f))]
+    assert problems == []
+
+
+def test_the_synthetic_corpus_regenerates_bit_identically(tmp_path):
+    written = build_bundle(tmp_path, benchmarks=list(SYNTH))
+    fresh = {p.relative_to(tmp_path): p.read_bytes() for p in written}
+    shipped = {p.relative_to(TRACES): p.read_bytes() for b in SYNTH for p in trace_paths(TRACES / b)}
+    assert fresh.keys() == shipped.keys()
+    differ = sorted(str(k) for k in fresh if fresh[k] != shipped[k])
+    assert differ == [], "run `make traces` and commit traces/"
+
+
+def test_info_summarises_the_bundle_from_summaries(capsys):
+    assert main(["info", "--json", str(TRACES)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["errors"] == []
+    rows = doc["files"]
+    assert {r["episode"]["benchmark"] for r in rows} >= set(SYNTH)
+    for r in rows:
+        calls = sum(n for t, n in r["channels"].items() if t.startswith("/llm_calls/"))
+        assert r["llm_calls"] == calls == r["episode"]["totals"]["llm_calls"]
+        assert sum(r["decisions_per_agent"].values()) == r["episode"]["totals"]["decisions"]
+    assert main(["info", str(TRACES / "tdw-mat" / "gpt-5")]) == 0
+    out = capsys.readouterr().out
+    assert "tdw-mat-gpt-5-s0-e000" in out and "episodes," in out
+
+
+@pytest.mark.parametrize("bench", SYNTH)
+def test_each_benchmark_folder_has_train_episodes(bench):
+    for model in ("gpt-5", "gpt-5-mini", "gpt-5-nano"):
+        assert len(list((TRACES / bench / model / "train").glob("*.mcap"))) >= 1
+        assert len(list((TRACES / bench / model).glob("*.mcap"))) == 5
