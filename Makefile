@@ -41,7 +41,9 @@ figures: $(STAMP)
 	$(PY) -m analysis.figures figures/
 
 bench: $(STAMP)
+	$(PY) -m cachesim.trace.bench $(TRACES)
 	$(PY) -m cachesim.bench
+	$(PY) -m cachesim.sweep.bench --workdir .bench
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

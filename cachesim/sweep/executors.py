@@ -1,0 +1,168 @@
+"""Where a sweep's tasks run: this machine's cores (``local``) or a Ray cluster (``ray``).
+
+Both run :func:`cachesim.sweep.worker.run_task` and yield its results as tasks finish; the
+rows do not depend on which executor, how many workers or in which order (each trial's rows are
+a function of its configuration and its corpus only).
+
+``local`` with one worker runs in this process. With more, it is a process pool whose workers
+are forked from a server process that has imported cachesim once (``forkserver``: no worker
+inherits this process's threads, and none pays the import again); each worker keeps the
+episodes it decoded.
+
+``ray`` starts a local Ray (``num_cpus`` = workers, no dashboard) unless one is running or an
+``address`` names a cluster. The trace files are put in Ray's object store once and decoded by
+each worker from there, so the cluster's nodes need cachesim installed but not the files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import multiprocessing
+import os
+from collections.abc import Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any, Protocol
+
+from cachesim.errors import ConfigError
+from cachesim.sweep.worker import CACHE, Task, TaskResult, run_task
+
+EXECUTORS = ("local", "ray")
+
+
+class Executor(Protocol):
+    name: str
+    workers: int
+
+    def map(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+        """Run ``tasks``, yielding each result as it finishes; closing the iterator early
+        cancels the tasks not started and waits for those running."""
+        ...
+
+    def close(self) -> None: ...
+
+
+def cpu_count() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def make_executor(name: str, workers: int | None = None, address: str | None = None) -> Executor:
+    if workers is not None and workers < 1:
+        raise ConfigError(f"workers must be >= 1; got {workers!r}")
+    if name == "local":
+        if address is not None:
+            raise ConfigError("--address names a Ray cluster; use it with --executor ray")
+        return LocalExecutor(workers)
+    if name == "ray":
+        return RayExecutor(workers, address)
+    raise ConfigError(f"unknown executor {name!r} (known: {', '.join(EXECUTORS)})")
+
+
+WORKER_MODULE = "cachesim.sweep.worker"
+
+
+def _context() -> Any:
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload([WORKER_MODULE])
+    return ctx
+
+
+def prestart(executor: str = "local", workers: int | None = None) -> None:
+    """Start the local pool's server process now, so that its import of cachesim overlaps
+    with what the caller does next (loading a sweep); a no-op where no pool will be used."""
+    if executor != "local" or (workers or cpu_count()) <= 1:
+        return
+    from multiprocessing import forkserver
+
+    _context()
+    forkserver.ensure_running()
+
+
+class LocalExecutor:
+    name = "local"
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = workers or cpu_count()
+
+    def map(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+        if self.workers == 1 or len(tasks) <= 1:
+            try:
+                for t in tasks:
+                    yield run_task(t)
+            finally:
+                CACHE.clear()
+            return
+        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=_context())
+        futures: list[Future[TaskResult]] = [pool.submit(run_task, t) for t in tasks]
+        pending = set(futures)
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    yield f.result()
+        finally:
+            for f in pending:
+                f.cancel()
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def close(self) -> None:
+        pass
+
+
+class RayExecutor:
+    name = "ray"
+
+    def __init__(self, workers: int | None = None, address: str | None = None) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise ConfigError("the ray executor needs Ray: pip install 'cachesim[ray]'") from None
+        self.ray = ray
+        self.started = False
+        if not ray.is_initialized():
+            opts: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.WARNING}
+            if address is not None:
+                ray.init(address=address, **opts)
+            else:
+                ray.init(num_cpus=workers or cpu_count(), **opts)
+            self.started = True
+        cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        self.workers = min(workers, cpus) if workers else cpus
+        self.in_flight = self.workers if (address is not None and workers) else 2 * self.workers
+        self.remote = ray.remote(num_cpus=1, max_retries=0)(run_task)
+
+    def map(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+        ray = self.ray
+        shipped: dict[str, Any] = {}
+        for t in tasks:
+            c = t.corpus
+            if c.fingerprint not in shipped:
+                shipped[c.fingerprint] = ray.put({p: _read(p) for p in c.traces})
+        queue = [dataclasses.replace(t, corpus=dataclasses.replace(t.corpus, payload=(shipped[t.corpus.fingerprint],)))
+                 for t in tasks]
+        queue.reverse()
+        pending: list[Any] = []
+        try:
+            while queue or pending:
+                while queue and len(pending) < self.in_flight:
+                    pending.append(self.remote.remote(queue.pop()))
+                done, pending = ray.wait(pending, num_returns=1)
+                for ref in done:
+                    yield ray.get(ref)
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+
+    def close(self) -> None:
+        if self.started:
+            self.ray.shutdown()
+            self.started = False
+
+
+def _read(path: str) -> bytes:
+    with open(path, "rb") as f:
+        return f.read()

@@ -1,0 +1,157 @@
+"""Run a sweep: skip the trials already in the results folder, run the rest, write as they end.
+
+    run = run_sweep("examples/ablation.toml", out="sweeps/ablation", workers=2)
+    run.results()          # polars: one row per trial x episode of this sweep
+    summarize(run.results()).render()
+
+Trials are grouped into tasks per corpus (a few trials each, so that a worker decodes a corpus
+once and a kill loses little); each finished task's rows become one Parquet part
+(:mod:`.store`). A sweep killed at any moment loses only the tasks in flight; running it again
+runs exactly the trials missing.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import polars as pl
+
+from cachesim.errors import ConfigError
+from cachesim.sweep.config import SweepPlan, Trial, load_sweep
+from cachesim.sweep.executors import Executor, cpu_count, make_executor, prestart
+from cachesim.sweep.progress import Progress
+from cachesim.sweep.store import ResultStore
+from cachesim.sweep.worker import (
+    CACHE_FILE_BYTES,
+    STREAM_BATCH,
+    CorpusRef,
+    Task,
+    TaskResult,
+    TrialTask,
+)
+
+TASKS_PER_WORKER = 4
+"""Tasks per worker when episodes are kept decoded: enough to balance the load, few enough that
+the per-task cost (results sent back, a part written) stays small."""
+MAX_CHUNK = 32
+"""Trials per task at most when episodes are kept decoded (what a kill can lose per worker)."""
+MAX_STREAM_CHUNK = 64
+"""Trials per task at most when streaming (each task decodes its corpus once)."""
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """What one run did: trials run now and found done, wall time, decisions replayed."""
+
+    plan: SweepPlan
+    out: Path
+    ran: int
+    skipped: int
+    elapsed_s: float
+    decisions: int
+    executor: str
+    workers: int
+
+    def results(self) -> pl.DataFrame:
+        """The rows of this sweep's trials (other trials in the folder are left out)."""
+        return ResultStore(self.out).read(self.plan.trial_ids())
+
+
+def default_out(plan: SweepPlan) -> Path:
+    return Path("sweeps") / plan.name
+
+
+def run_sweep(sweep: SweepPlan | str | os.PathLike[str], out: str | os.PathLike[str] | None = None, *,
+              executor: str | Executor = "local", workers: int | None = None, address: str | None = None,
+              stream: bool | None = None, chunk: int | None = None, progress: bool | Progress = False,
+              on_result: Callable[[TaskResult], None] | None = None) -> SweepRun:
+    """Run the trials of ``sweep`` (a plan or a sweep file) not yet in ``out``.
+
+    ``stream`` overrides the file's ``[sweep] stream`` (None: stream corpora larger than the
+    workers' cache). ``chunk`` fixes the trials per task. ``on_result`` is called after each
+    task's rows are written.
+    """
+    if not isinstance(sweep, SweepPlan):
+        if isinstance(executor, str):
+            prestart(executor, workers)
+        sweep = load_sweep(sweep)
+    plan = sweep
+    out_dir = Path(out) if out is not None else default_out(plan)
+    if chunk is not None and chunk < 1:
+        raise ConfigError(f"chunk must be >= 1; got {chunk!r}")
+    store = ResultStore(out_dir)
+    store.lock()
+    t0 = time.perf_counter()
+    ex: Executor | None = None
+    bar: Progress | None = None
+    ran = decisions = 0
+    try:
+        done = store.done()
+        todo = [t for t in plan.trials if t.id not in done]
+        skipped = len(plan.trials) - len(todo)
+        if todo:
+            ex = make_executor(executor, workers, address) if isinstance(executor, str) else executor
+            n_workers = ex.workers
+        else:
+            n_workers = workers or (executor.workers if not isinstance(executor, str) else cpu_count())
+        tasks = make_tasks(plan, todo, n_workers, stream=stream if stream is not None else plan.stream, chunk=chunk)
+        if progress and todo:
+            bar = progress if isinstance(progress, Progress) else Progress(len(todo), skipped=skipped)
+        if ex is not None:
+            results = ex.map(tasks)
+            try:
+                for res in results:
+                    store.write(res.rows)
+                    ran += len(res.trial_ids)
+                    decisions += res.decisions
+                    if bar is not None:
+                        bar.update(len(res.trial_ids))
+                    if on_result is not None:
+                        on_result(res)
+            finally:
+                close = getattr(results, "close", None)
+                if close is not None:
+                    close()
+    finally:
+        if bar is not None:
+            bar.close()
+        if ex is not None and isinstance(executor, str):
+            ex.close()
+        store.unlock()
+    return SweepRun(plan=plan, out=out_dir, ran=ran, skipped=skipped, elapsed_s=time.perf_counter() - t0,
+                    decisions=decisions, executor=ex.name if ex is not None else str(executor),
+                    workers=n_workers)
+
+
+def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bool | None = None,
+               chunk: int | None = None) -> list[Task]:
+    """Group ``trials`` into tasks, per corpus, in the plan's order."""
+    by_corpus: dict[str, list[Trial]] = {}
+    for t in trials:
+        by_corpus.setdefault(t.corpus, []).append(t)
+    tasks = []
+    for name, group in by_corpus.items():
+        c = plan.corpora[name]
+        streaming = stream if stream is not None else c.n_bytes > CACHE_FILE_BYTES
+        ref = CorpusRef(name=c.name, fingerprint=c.fingerprint, traces=c.traces, n_bytes=c.n_bytes,
+                        stream=streaming, batch=STREAM_BATCH)
+        if chunk is not None:
+            size = chunk
+        elif streaming:
+            size = min(MAX_STREAM_CHUNK, math.ceil(len(group) / workers))
+        else:
+            size = max(1, min(MAX_CHUNK, math.ceil(len(group) / (workers * TASKS_PER_WORKER))))
+        for i in range(0, len(group), size):
+            tasks.append(Task(ref, tuple(_task(plan, t) for t in group[i:i + size])))
+    return tasks
+
+
+def _task(plan: SweepPlan, t: Trial) -> TrialTask:
+    warm = plan.warm_starts[(t.corpus, t.order)] if t.warm else None
+    return TrialTask(id=t.id, strategy=t.strategy, policy=t.policy, warm=warm, delay=t.delay, engine=t.engine,
+                     seed=t.seed, target_model=t.target_model, columns=t.columns)
