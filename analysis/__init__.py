@@ -24,6 +24,9 @@ latency scaling (new)       ``sensitivity.run_latency_scale`` -> ``latency_scale
 BabyAI (new)                ``babyai.record_corpus`` -> ``babyai.locality_frame`` /
                             ``babyai.figure_locality``; ``babyai.level_frame`` ->
                             ``babyai.figure_levels``, ``babyai.verdict``
+sample sweep (new)          ``cachesim.sweep.run_sweep`` rows -> ``sweep.ablation_frame`` /
+                            ``sweep.config_frame`` -> ``sweep.figure_ablation``,
+                            ``figure_scale``, ``figure_pareto``, ``pareto_table``, ``conclusion``
 everything                  ``python -m analysis.figures OUT_DIR`` (:func:`analysis.figures.main`)
 ==========================  ==================================================================
 

@@ -18,7 +18,7 @@ SYNTH = ("tdw-mat", "tdw-cook", "tdw-game", "behavior-1k")
 
 
 def test_every_bundled_trace_is_valid():
-    files = trace_paths(TRACES)
+    files = trace_paths(TRACES, include_train=True)
     assert len(files) >= 4 * 3 * 5
     problems = [str(p) for f in files for p in validate_file(str(f))]
     assert problems == []
@@ -27,7 +27,7 @@ def test_every_bundled_trace_is_valid():
 def test_the_synthetic_corpus_regenerates_bit_identically(tmp_path):
     written = build_bundle(tmp_path, benchmarks=list(SYNTH))
     fresh = {p.relative_to(tmp_path): p.read_bytes() for p in written}
-    shipped = {p.relative_to(TRACES): p.read_bytes() for b in SYNTH for p in trace_paths(TRACES / b)}
+    shipped = {p.relative_to(TRACES): p.read_bytes() for b in SYNTH for p in trace_paths(TRACES / b, include_train=True)}
     assert fresh.keys() == shipped.keys()
     differ = sorted(str(k) for k in fresh if fresh[k] != shipped[k])
     assert differ == [], "run `make traces` and commit traces/"

@@ -306,6 +306,6 @@ def test_training_traces_under_the_evaluation_folder_are_not_replayed(tmp_path: 
     write_episode(tmp_path / "train" / "t0.mcap", {"a": cycle(9)})
     r = replay(str(tmp_path), strategy="agenticcache", prefill=str(tmp_path / "train"))
     assert r.config["episodes"] == ["e0"]
-    assert replay(str(tmp_path), strategy="agenticcache").config["episodes"] == ["e0", "t0"]   # no prefill: all
+    assert replay(str(tmp_path), strategy="agenticcache").config["episodes"] == ["e0"]   # train/ is never part of its folder
     with pytest.raises(ConfigError, match="every evaluation trace is also a training trace"):
         replay(str(tmp_path / "train"), strategy="agenticcache", prefill=str(tmp_path / "train"))

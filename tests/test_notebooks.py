@@ -45,7 +45,7 @@ def traces() -> Path:
 
 
 def test_notebooks_are_listed() -> None:
-    assert {"locality.ipynb", "strategies.ipynb", "cache.ipynb", "sensitivity.ipynb", "babyai.ipynb"} <= set(NAMES)
+    assert {"locality.ipynb", "strategies.ipynb", "cache.ipynb", "sensitivity.ipynb", "babyai.ipynb", "sweep.ipynb"} <= set(NAMES)
 
 
 @pytest.mark.parametrize("name", NAMES)

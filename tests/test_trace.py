@@ -199,3 +199,13 @@ def test_property_round_trip(tmp_path, ep):
     assert got.llm_calls["input_tokens"].sum() == sum(p["tin"] for s in plans.values() for p in s)
     assert got.metadata_array().dtype == np.int64
     assert isinstance(got.decisions, pl.DataFrame)
+
+
+def test_a_directory_leaves_out_its_train_folder_unless_asked(tmp_path):
+    write_small(tmp_path / "e0.mcap", episode_id="eval0")
+    write_small(tmp_path / "train" / "t0.mcap", episode_id="train0")
+    write_small(tmp_path / "b" / "train" / "t1.mcap", episode_id="train1")
+    assert [e.info.episode_id for e in read_episodes(tmp_path)] == ["eval0"]
+    assert [e.info.episode_id for e in read_episodes(tmp_path / "train")] == ["train0"]
+    got = [e.info.episode_id for e in read_episodes(tmp_path, include_train=True)]
+    assert sorted(got) == ["eval0", "train0", "train1"]

@@ -55,7 +55,7 @@ def _table(rows: list[TraceSummary]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        paths = trace_paths(args.paths)
+        paths = trace_paths(args.paths, include_train=True)
     except TraceError as exc:
         print(exc, file=sys.stderr)
         return 1

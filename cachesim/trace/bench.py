@@ -59,7 +59,7 @@ def _ours(paths: Sequence[Path]) -> int:
 
 def ingest(paths, repeat: int = 5) -> IngestResult:
     """Time both readers over the same trace files (or directories)."""
-    files = trace_paths(paths)
+    files = trace_paths(paths, include_train=True)
     best = {"ours": float("inf"), "raw": float("inf")}
     counts = {}
     for _ in range(repeat):

@@ -295,15 +295,27 @@ def read_episode(path: str | os.PathLike[str]) -> Episode:
     return episode_from_contents(p, read_contents(p))
 
 
-def trace_paths(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]) -> list[Path]:
-    """Expand files and directories (searched recursively for ``*.mcap``) into a sorted list
-    of trace files, keeping the order of the arguments."""
+TRAIN_DIR = "train"
+"""A corpus keeps its training episodes (for a warm start) in a ``train/`` folder beside its
+evaluation episodes (``cachesim synth --train-episodes``, the bundled ``traces/``)."""
+
+
+def trace_paths(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]], *,
+                include_train: bool = False) -> list[Path]:
+    """Expand files and directories into a list of trace files, keeping the order of the
+    arguments. A directory is searched recursively for ``*.mcap``, sorted, skipping hidden files
+    and, unless ``include_train``, its ``train/`` subfolders (the training split is not part of
+    the corpus it sits in; name the ``train/`` folder itself to read it)."""
     if isinstance(paths, str | os.PathLike):
         paths = [paths]
     out: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
-            out.extend(sorted(q for q in p.rglob(f"*{TRACE_SUFFIX}") if not q.name.startswith(".")))
+            out.extend(sorted(
+                q for q in p.rglob(f"*{TRACE_SUFFIX}")
+                if not q.name.startswith(".")
+                and (include_train or TRAIN_DIR not in q.relative_to(p).parts[:-1])
+            ))
         elif p.exists():
             out.append(p)
         else:
@@ -312,16 +324,17 @@ def trace_paths(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]
 
 
 def read_episodes(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]], *,
-                  batch_messages: int = 200_000) -> Iterator[Episode]:
+                  batch_messages: int = 200_000, include_train: bool = False) -> Iterator[Episode]:
     """Stream the episodes of many files or directories, in order.
 
-    Files are read a batch at a time (up to ``batch_messages`` messages, at least one file) and
+    Directories expand as in :func:`trace_paths`. Files are read a batch at a time (up to
+    ``batch_messages`` messages, at least one file) and
     decoded together, which amortises the per-call cost of the decoder over small files while
     keeping memory bounded by the batch.
     """
     batch: list[_Source] = []
     size = 0
-    for p in trace_paths(paths):
+    for p in trace_paths(paths, include_train=include_train):
         contents = read_contents(str(p))
         batch.append(_source(str(p), contents))
         size += sum(len(v) for v in contents.payloads.values())
