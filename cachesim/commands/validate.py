@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from cachesim.trace.reader import TRACE_SUFFIX
+from cachesim.trace.reader import TRACE_SUFFIX, trace_paths
 from cachesim.trace.validate import Problem, validate_file
 
 SCHEMA_VERSION = 1
@@ -29,7 +29,7 @@ def _files(paths: list[str]) -> tuple[list[str], list[Problem]]:
     for raw in paths:
         p = Path(raw)
         if p.is_dir():
-            found = sorted(str(q) for q in p.rglob(f"*{TRACE_SUFFIX}") if not q.name.startswith("."))
+            found = [str(q) for q in trace_paths(p, include_train=True)]
             if not found:
                 missing.append(Problem(raw, "directory", f"no *{TRACE_SUFFIX} files found"))
             files.extend(found)
