@@ -148,7 +148,7 @@ def _decode_group(group: list[_Source]) -> dict[str, list[pl.DataFrame]]:
             counts[kind].append(len(blobs) - n)
     schema = _union_schema(info)
     try:
-        df = pl.read_ndjson(io.BytesIO(b"\n".join(blobs)), schema=schema) if blobs else pl.DataFrame(schema=schema)
+        df = pl.read_ndjson(b"\n".join(blobs), schema=schema) if blobs else pl.DataFrame(schema=schema)
     except Exception:  # noqa: BLE001 - polars raises several kinds; the record is named below
         df = None
     if df is None or df.height != len(blobs):
