@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import polars as pl
 
@@ -87,6 +88,20 @@ def _sequences(episodes: Iterable[Episode]) -> list[tuple[str, list[str], list[d
     return out
 
 
+def _observe(counts: dict[Any, int], ranges: dict[Any, dict[str, list[int]]], key: Any,
+             row: dict[str, int]) -> None:
+    """Count one transition ``key`` and widen its per-field [min, max] to the state ``row``."""
+    counts[key] = counts.get(key, 0) + 1
+    rg = ranges.setdefault(key, {})
+    for f, v in row.items():
+        cur = rg.get(f)
+        if cur is None:
+            rg[f] = [v, v]
+        else:
+            cur[0] = min(cur[0], v)
+            cur[1] = max(cur[1], v)
+
+
 def prefill_from_episodes(episodes: Iterable[Episode], *, per_role: bool = True) -> Prefill:
     """The 2-gram prefill of training episodes (see the module docstring); ``per_role=False``
     pools every agent into role-less entries."""
@@ -101,16 +116,7 @@ def prefill_from_episodes(episodes: Iterable[Episode], *, per_role: bool = True)
         all_types = None
         for i, t in enumerate(types):
             prev = types[i - 1] if i else None
-            key = (who, prev, t)
-            counts[key] = counts.get(key, 0) + 1
-            rg = ranges.setdefault(key, {})
-            for f, v in rows[i].items():
-                cur = rg.get(f)
-                if cur is None:
-                    rg[f] = [v, v]
-                else:
-                    cur[0] = min(cur[0], v)
-                    cur[1] = max(cur[1], v)
+            _observe(counts, ranges, (who, prev, t), rows[i])
             cands = avail[i]
             if cands is None:
                 if all_types is None:
@@ -174,16 +180,7 @@ def warm_start_from_episodes(episodes: Iterable[Episode], order: int = 2, *, per
         who = role if per_role else None
         for i, t in enumerate(types):
             ctx = (types[i - 2] if i >= 2 else None, types[i - 1] if i >= 1 else None)
-            key = (who, ctx, t)
-            counts[key] = counts.get(key, 0) + 1
-            rg = ranges.setdefault(key, {})
-            for f, v in rows[i].items():
-                cur = rg.get(f)
-                if cur is None:
-                    rg[f] = [v, v]
-                else:
-                    cur[0] = min(cur[0], v)
-                    cur[1] = max(cur[1], v)
+            _observe(counts, ranges, (who, ctx, t), rows[i])
     seeds = tuple(Seed(r, c, n, k, {f: (lo, hi) for f, (lo, hi) in sorted(ranges[(r, c, n)].items())})
                   for (r, c, n), k in sorted(counts.items(), key=lambda kv: (kv[0][0] or "", [x or "" for x in kv[0][1]], kv[0][2])))
     selection = {(s.role, s.plan_type): (s.candidates, s.confirmed) for s in base.selection}
