@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
-from tracefactory import make_info, write_raw, write_small
+from tracefactory import decision, llm_call, make_info, write_raw, write_small
 
 from cachesim.errors import TraceError, UnsupportedVersionError
 from cachesim.trace import TraceWriter, read_episode, read_episodes
@@ -144,6 +144,56 @@ def test_reader_names_the_record_with_a_bad_message(tmp_path):
     path = write_raw(tmp_path / "bad2.mcap", rec, [("/decisions/alice", missing)])
     with pytest.raises(TraceError, match=r"/decisions/alice #0: required field 'plan_type'"):
         read_episode(path)
+
+
+@pytest.mark.parametrize(("messages", "expected"), [
+    ([("/decisions/alice", decision()), ("/decisions/alice", decision(index=1, step=10, plan_type="fly"))],
+     r"/decisions/alice #1: plan type 'fly' is not in the episode's plan_types"),
+    ([("/llm_calls/bob", llm_call(agent="bob")), ("/llm_calls/bob", llm_call(agent="carol"))],
+     r"/llm_calls/bob #1: agent 'carol' is not in the episode's agents"),
+    ([("/decisions/bob", decision(agent="bob", outcome="done"))],
+     r"/decisions/bob #0: outcome 'done' is not one of"),
+    ([("/events", {"step": 3, "kind": "door", "agent": "zed", "plan_type": None, "detail": None})],
+     r"/events #0: agent 'zed' is not in the episode's agents"),
+])
+def test_reader_names_a_message_outside_the_episode_vocabulary(tmp_path, messages, expected):
+    path = write_raw(tmp_path / "bad.mcap", make_info().to_json(), messages)
+    with pytest.raises(TraceError, match=expected):
+        read_episode(path)
+
+
+def test_reader_refuses_repeated_names_in_the_episode_record(tmp_path):
+    rec = make_info().to_json() | {"plan_types": ["explore", "grasp", "explore"]}
+    with pytest.raises(TraceError, match=r"plan_types are not unique: \['explore', 'grasp', 'explore'\]"):
+        read_episode(write_raw(tmp_path / "dup.mcap", rec, []))
+
+
+def test_reader_sorts_messages_written_out_of_order(tmp_path):
+    """Any order on the wire reads back as the documented order: by agent, then step."""
+    msgs = [("/decisions/bob", decision(agent="bob", index=1, step=12, end_step=15)),
+            ("/decisions/alice", decision(index=0, step=0, end_step=4)),
+            ("/decisions/bob", decision(agent="bob", index=0, step=2, end_step=12)),
+            ("/llm_calls/alice", llm_call(step=9)), ("/llm_calls/alice", llm_call(step=1)),
+            ("/events", {"step": 7, "kind": "b", "agent": None, "plan_type": None, "detail": None}),
+            ("/events", {"step": 5, "kind": "a", "agent": "bob", "plan_type": "grasp", "detail": None})]
+    ep = read_episode(write_raw(tmp_path / "shuffled.mcap", make_info().to_json(), msgs))
+    assert ep.decisions.select("agent", "index", "step").rows() == [("alice", 0, 0), ("bob", 0, 2), ("bob", 1, 12)]
+    assert ep.decisions["agent_idx"].to_list() == [0, 1, 1]
+    assert ep.llm_calls["step"].to_list() == [1, 9]
+    assert ep.events.select("kind", "agent_idx").rows() == [("a", 1), ("b", None)]
+
+
+def test_reader_splits_a_batch_back_into_its_files(tmp_path):
+    """Files decoded together come back one episode each, with their own rows only."""
+    paths = []
+    for k in range(3):
+        msgs = [("/decisions/alice", decision(index=i, step=10 * i, end_step=10 * i + 5, plan=f"f{k}"))
+                for i in range(k + 1)]
+        paths.append(write_raw(tmp_path / f"e{k}.mcap", make_info(episode_id=f"e{k}").to_json(), msgs))
+    eps = list(read_episodes(paths))
+    assert [e.info.episode_id for e in eps] == ["e0", "e1", "e2"]
+    assert [e.decisions["plan"].to_list() for e in eps] == [["f0"], ["f1"] * 2, ["f2"] * 3]
+    assert [e.llm_calls.height for e in eps] == [0, 0, 0]
 
 
 # -- property test: any episode the writer accepts reads back unchanged ----------------------

@@ -7,7 +7,6 @@ message only to name the bad record.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 from collections.abc import Iterable, Iterator
@@ -63,9 +62,13 @@ def check_version(path: str, version: str) -> None:
 
 def episode_info(path: str, record: dict[str, Any]) -> EpisodeInfo:
     try:
-        return EpisodeInfo.from_json(record)
+        info = EpisodeInfo.from_json(record)
     except (KeyError, TypeError, ValueError) as exc:
         raise TraceError(path, f"metadata {S.EPISODE_METADATA!r}", f"episode record is malformed ({exc!r})") from None
+    for what, names in (("agent ids", info.agent_ids), ("plan_types", info.plan_types)):
+        if len(set(names)) != len(names):
+            raise TraceError(path, f"metadata {S.EPISODE_METADATA!r}", f"{what} are not unique: {list(names)}")
+    return info
 
 
 def _decision_schema(info: EpisodeInfo) -> dict[str, pl.DataType]:
@@ -114,14 +117,11 @@ class _Source:
             return [S.EVENT_TOPIC] if S.EVENT_TOPIC in have else []
         return [t for a in self.info.agent_ids if (t := _TOPICS[kind].format(agent=a)) in have]
 
-    def messages(self, kind: str) -> tuple[list[bytes], list[tuple[str, int]]]:
+    def messages(self, kind: str) -> list[tuple[str, int, bytes]]:
+        """``(topic, sequence number, payload)`` of the messages of one kind, in decode order."""
         ids = self.contents.topic_channels()
-        blobs: list[bytes] = []
-        where: list[tuple[str, int]] = []
-        for topic in self.topics(kind):
-            blobs.extend(self.contents.payloads[ids[topic]])
-            where.extend((topic, seq) for seq in self.contents.sequences[ids[topic]])
-        return blobs, where
+        return [(topic, seq, blob) for topic in self.topics(kind)
+                for seq, blob in self.contents.channel_messages(ids[topic])]
 
 
 _KINDS: tuple[str, ...] = ("decision", "llm_call", "event")
@@ -133,53 +133,89 @@ def _union_schema(info: EpisodeInfo) -> dict[str, pl.DataType]:
     return {**_decision_schema(info), **_LLM_SCHEMA, **_EVENT_SCHEMA}
 
 
+def _ranks(info: EpisodeInfo) -> int:
+    return max(len(info.agent_ids), 1)
+
+
+def _ndjson(group: list[_Source]) -> tuple[bytes, np.ndarray]:
+    """The messages the group reads as one NDJSON buffer, ordered by kind, then file, then
+    agent; and each line's sort key ``(kind * files + file) * ranks + agent``."""
+    from cachesim.trace import scan
+
+    files = len(group)
+    ranks = _ranks(group[0].info)
+    keys, starts, stops = [], [], []
+    base = 0
+    for f, src in enumerate(group):
+        c = src.contents
+        if c.message_count:
+            ids = c.topic_channels()
+            rank = np.full(max(c.channels) + 1, -1, dtype=np.int64)
+            for k, kind in enumerate(_KINDS):
+                for r, topic in enumerate(src.topics(kind)):
+                    rank[ids[topic]] = (k * files + f) * ranks + r
+            keys.append(rank[c.message_channel])
+            starts.append(c.message_start + base)
+            stops.append(c.message_stop + base)
+        base += len(c.data)
+    if not keys:
+        return b"", np.zeros(0, dtype=np.int64)
+    key, start, stop = np.concatenate(keys), np.concatenate(starts), np.concatenate(stops)
+    read = np.flatnonzero(key >= 0)
+    order = read[np.argsort(key[read], kind="stable")]
+    out = np.empty(int((stop[read] - start[read]).sum()) + len(read), dtype=np.uint8)
+    joined = np.frombuffer(b"".join(s.contents.data for s in group), dtype=np.uint8)
+    scan.join_lines(joined, start, stop, order, out)
+    return out.tobytes(), key[order]
+
+
+def _ids(column: pl.Series, names: tuple[str, ...], alias: str) -> pl.Series:
+    """Each value's position in ``names`` (null stays null); raises InvalidOperationError
+    on a value that is not in ``names``."""
+    return column.cast(pl.Enum(names)).to_physical().cast(pl.Int16).alias(alias)
+
+
 def _decode_group(group: list[_Source]) -> dict[str, list[pl.DataFrame]]:
     """Decode the messages of files that share agents, plan types and metadata fields in one
     polars call, check them, and split them back into one frame per file and kind."""
     info = group[0].info
-    blobs: list[bytes] = []
-    counts: dict[str, list[int]] = {k: [] for k in _KINDS}
-    for kind in _KINDS:
-        for src in group:
-            ids = src.contents.topic_channels()
-            n = len(blobs)
-            for topic in src.topics(kind):
-                blobs.extend(src.contents.payloads[ids[topic]])
-            counts[kind].append(len(blobs) - n)
+    text, key = _ndjson(group)
+    ranks = _ranks(info)
+    per_file = np.bincount(key // ranks, minlength=len(_KINDS) * len(group)).reshape(len(_KINDS), len(group))
+    counts = {kind: per_file[k].tolist() for k, kind in enumerate(_KINDS)}
+    sizes = per_file.sum(axis=1).tolist()
+    rows = len(key)
     schema = _union_schema(info)
     try:
-        df = pl.read_ndjson(b"\n".join(blobs), schema=schema) if blobs else pl.DataFrame(schema=schema)
+        df = pl.read_ndjson(text, schema=schema) if rows else pl.DataFrame(schema=schema)
     except Exception:  # noqa: BLE001 - polars raises several kinds; the record is named below
         df = None
-    if df is None or df.height != len(blobs):
+    if df is None or df.height != rows:
         for kind in _KINDS:
             for src in group:
                 _raise_first_bad(src, kind)
-        raise TraceError(group[0].path, "messages", f"could not decode {len(blobs)} messages")
-    sizes = [sum(counts[k]) for k in _KINDS]
-    kinds = np.repeat(np.arange(3, dtype=np.uint8), sizes)
-    files = np.concatenate([np.repeat(np.arange(len(group), dtype=np.uint32), counts[k]) for k in _KINDS])
-    agents = {a: i for i, a in enumerate(info.agent_ids)}
-    types = {t: i for i, t in enumerate(info.plan_types)}
-    df = df.with_columns(
-        pl.Series("_kind", kinds), pl.Series("_file", files),
-        pl.col("agent").replace_strict(agents, default=None, return_dtype=pl.Int16).alias("agent_idx"),
-        pl.col("plan_type").replace_strict(types, default=None, return_dtype=pl.Int16).alias("plan_type_id"),
-        *[pl.col("metadata").struct.field(f.name).alias(META_PREFIX + f.name) for f in info.metadata_fields],
-    )
-    sizes_at = np.cumsum([0, *sizes])
-    for k, kind in enumerate(_KINDS):
-        if sizes[k] and not _passes(df.slice(int(sizes_at[k]), sizes[k]), kind):
-            checks = _checks()
-            flag = pl.any_horizontal([c for c, _ in checks])
-            row = int(df.select(flag.arg_max().alias("row"))["row"][0])
-            _raise_check(group, df, row, counts, sizes, checks)
+        raise TraceError(group[0].path, "messages", f"could not decode {rows} messages")
+    try:
+        typed = [_ids(df.get_column("agent"), info.agent_ids, "agent_idx"),
+                 _ids(df.get_column("plan_type"), info.plan_types, "plan_type_id")]
+    except pl.exceptions.InvalidOperationError:
+        typed = None
+    sizes_at = np.cumsum([0, *sizes]).tolist()
+    if typed is not None:
+        meta = df.get_column("metadata").struct.unnest()
+        df = pl.DataFrame([*df.get_columns(), *typed,
+                           *[meta.get_column(f.name).alias(META_PREFIX + f.name) for f in info.metadata_fields]])
+    if typed is None or not all(_passes(df.slice(sizes_at[k], sizes[k]), kind)
+                                for k, kind in enumerate(_KINDS) if sizes[k]):
+        _raise_check(group, df, counts, sizes)
+    files = (key // ranks) % len(group)
     out: dict[str, list[pl.DataFrame]] = {}
     for k, kind in enumerate(_KINDS):
-        part = df.slice(int(sizes_at[k]), sizes[k])
-        if not _is_sorted(part, _SORT[kind]):
-            part = part.sort(_SORT[kind], maintain_order=True)
+        part = df.slice(sizes_at[k], sizes[k])
         names = _ORDER[kind] + ([META_PREFIX + f.name for f in info.metadata_fields] if kind == "decision" else [])
+        if not _is_sorted(files[sizes_at[k]:sizes_at[k + 1]], part, _SORT[kind][1:]):
+            part = (part.with_columns(pl.Series("_file", files[sizes_at[k]:sizes_at[k + 1]]))
+                    .sort(_SORT[kind], maintain_order=True))
         part = pl.DataFrame([part.get_column(c) for c in names])
         frames = []
         start = 0
@@ -195,7 +231,7 @@ def _passes(part: pl.DataFrame, kind: str) -> bool:
     nulls = {s.name: s.null_count() for s in part.get_columns()}
     if any(nulls[c] for c in _REQUIRED[kind]):
         return False
-    if kind != "event" and (nulls["agent_idx"] != nulls["agent"] or nulls["plan_type_id"] != nulls["plan_type"]):
+    if nulls["agent_idx"] != nulls["agent"] or nulls["plan_type_id"] != nulls["plan_type"]:
         return False
     return kind != "decision" or bool(part.get_column("outcome").is_in(list(OUTCOMES)).all())
 
@@ -206,38 +242,54 @@ def _checks() -> list[tuple[pl.Expr, str]]:
     for k, kind in enumerate(_KINDS):
         is_kind = pl.col("_kind") == k
         out += [(is_kind & pl.col(c).is_null(), f"required field {c!r} is missing or null") for c in _REQUIRED[kind]]
-        if kind != "event":
-            out.append((is_kind & pl.col("agent_idx").is_null() & pl.col("agent").is_not_null(),
-                        "agent {agent!r} is not in the episode's agents"))
-            out.append((is_kind & pl.col("plan_type_id").is_null() & pl.col("plan_type").is_not_null(),
-                        "plan type {plan_type!r} is not in the episode's plan_types"))
+        out.append((is_kind & pl.col("agent_idx").is_null() & pl.col("agent").is_not_null(),
+                    "agent {agent!r} is not in the episode's agents"))
+        out.append((is_kind & pl.col("plan_type_id").is_null() & pl.col("plan_type").is_not_null(),
+                    "plan type {plan_type!r} is not in the episode's plan_types"))
     out.append(((pl.col("_kind") == 0) & pl.col("outcome").is_in(list(OUTCOMES)).not_(),
                 f"outcome {{outcome!r}} is not one of {OUTCOMES}"))
     return out
 
 
-def _raise_check(group: list[_Source], df: pl.DataFrame, row: int, counts: dict[str, list[int]],
-                 sizes: list[int], checks: list[tuple[pl.Expr, str]]) -> None:
+def _raise_check(group: list[_Source], df: pl.DataFrame, counts: dict[str, list[int]], sizes: list[int]) -> None:
+    """Name the first message that fails a row check, and what is wrong with it."""
+    info = group[0].info
+    agents = {a: i for i, a in enumerate(info.agent_ids)}
+    types = {t: i for i, t in enumerate(info.plan_types)}
+    kinds = np.repeat(np.arange(len(_KINDS), dtype=np.uint8), sizes)
+    files = np.concatenate([np.repeat(np.arange(len(group), dtype=np.uint32), counts[k]) for k in _KINDS])
+    df = df.select(
+        *[c for c in _union_schema(info)], pl.Series("_kind", kinds), pl.Series("_file", files),
+        pl.col("agent").replace_strict(agents, default=None, return_dtype=pl.Int16).alias("agent_idx"),
+        pl.col("plan_type").replace_strict(types, default=None, return_dtype=pl.Int16).alias("plan_type_id"),
+    )
+    checks = _checks()
+    flag = pl.any_horizontal([c for c, _ in checks])
+    row = int(df.select(flag.arg_max().alias("row"))["row"][0])
     rec = df.slice(row, 1)
     kind = _KINDS[int(rec["_kind"][0])]
     file_idx = int(rec["_file"][0])
     within = row - sum(sizes[:_KINDS.index(kind)]) - sum(counts[kind][:file_idx])
     src = group[file_idx]
-    topic, seq = src.messages(kind)[1][within]
+    topic, seq, _ = src.messages(kind)[within]
     values = rec.row(0, named=True)
     for expr, message in checks:
         if rec.select(expr).item():
             raise TraceError(src.path, f"{topic} #{seq}", message.format(**values))
+    raise TraceError(src.path, f"{topic} #{seq}", "message fails a check")
 
 
-def _is_sorted(df: pl.DataFrame, keys: list[str]) -> bool:
-    """Whether rows are already in lexicographic order of ``keys`` (writers emit them so,
-    and skipping the sort saves most of the decode time)."""
+def _is_sorted(files: np.ndarray, df: pl.DataFrame, keys: list[str]) -> bool:
+    """Whether rows are already in lexicographic order of file then ``keys`` (writers emit
+    them so, and skipping the sort saves most of the decode time)."""
     if df.height < 2:
         return True
-    ties = np.ones(df.height - 1, dtype=bool)
+    d = np.diff(files)
+    if (d < 0).any():
+        return False
+    ties = d == 0
     for key in keys:
-        d = np.diff(df[key].to_numpy().astype(np.int64, copy=False))
+        d = np.diff(df.get_column(key).to_numpy().astype(np.int64, copy=False))
         if (ties & (d < 0)).any():
             return False
         ties &= d == 0
@@ -245,17 +297,17 @@ def _is_sorted(df: pl.DataFrame, keys: list[str]) -> bool:
 
 
 def _raise_first_bad(src: _Source, kind: str) -> None:
-    blobs, where = src.messages(kind)
-    for blob, (topic, seq) in zip(blobs, where, strict=True):
+    messages = src.messages(kind)
+    for topic, seq, blob in messages:
         try:
             msg = json.loads(blob)
         except ValueError as exc:
             raise TraceError(src.path, f"{topic} #{seq}", f"message is not valid JSON ({exc})") from None
         if not isinstance(msg, dict):
             raise TraceError(src.path, f"{topic} #{seq}", "message is not a JSON object")
-    if blobs:
+    if messages:
         try:
-            pl.read_ndjson(io.BytesIO(b"\n".join(blobs)), schema=_decision_schema(src.info) if kind == "decision"
+            pl.read_ndjson(b"\n".join(blob for _, _, blob in messages), schema=_decision_schema(src.info) if kind == "decision"
                            else _LLM_SCHEMA if kind == "llm_call" else _EVENT_SCHEMA)
         except Exception:  # noqa: BLE001
             raise TraceError(src.path, kind, "messages do not match their schema (run `cachesim validate` for details)") from None
@@ -337,7 +389,7 @@ def read_episodes(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str
     for p in trace_paths(paths, include_train=include_train):
         contents = read_contents(str(p))
         batch.append(_source(str(p), contents))
-        size += sum(len(v) for v in contents.payloads.values())
+        size += contents.message_count
         if size >= batch_messages:
             yield from _decode_sources(batch)
             batch, size = [], 0

@@ -10,9 +10,11 @@ offset and the record, never a traceback from deep inside a library.
 from __future__ import annotations
 
 import struct
+import threading
 import zlib
 from dataclasses import dataclass, field
 
+import numpy as np
 import zstandard
 
 from cachesim.errors import TraceError
@@ -40,7 +42,7 @@ _FOOTER_LEN = 1 + 8 + 8 + 8 + 4
 _MAX_CHUNK = 1 << 31
 
 
-@dataclass
+@dataclass(frozen=True)
 class ChannelInfo:
     id: int
     schema_id: int
@@ -48,7 +50,7 @@ class ChannelInfo:
     message_encoding: str
 
 
-@dataclass
+@dataclass(frozen=True)
 class SchemaInfo:
     id: int
     name: str
@@ -58,20 +60,38 @@ class SchemaInfo:
 
 @dataclass
 class Contents:
-    """What one pass over a file collected: schemas, channels, metadata and, per channel,
-    the messages' sequence numbers and payloads."""
+    """What one pass over a file collected: schemas, channels, metadata and its messages.
+
+    Messages are kept as offsets, not objects: message ``i`` arrived on channel
+    ``message_channel[i]`` with sequence number ``message_sequence[i]``, and its payload is
+    ``data[message_start[i]:message_stop[i]]``. ``data`` holds the decompressed chunks (and,
+    when a file has messages outside chunks, the file itself), one after another; messages are
+    in the order of the file.
+    """
 
     profile: str = ""
     schemas: dict[int, SchemaInfo] = field(default_factory=dict)
     channels: dict[int, ChannelInfo] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-    sequences: dict[int, list[int]] = field(default_factory=dict)
-    payloads: dict[int, list[bytes]] = field(default_factory=dict)
     data_end: tuple[int, int] | None = None
     """Offset of the DataEnd record and the data-section CRC it declares (0: none)."""
+    data: bytes = b""
+    message_channel: np.ndarray = field(default_factory=lambda: np.empty(0, np.uint16))
+    message_sequence: np.ndarray = field(default_factory=lambda: np.empty(0, np.uint32))
+    message_start: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    message_stop: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
 
     def topic_channels(self) -> dict[str, int]:
         return {c.topic: c.id for c in self.channels.values()}
+
+    @property
+    def message_count(self) -> int:
+        return len(self.message_channel)
+
+    def channel_messages(self, channel_id: int) -> list[tuple[int, bytes]]:
+        """``(sequence number, payload)`` of each message on one channel, in file order."""
+        data, start, stop, seq = self.data, self.message_start, self.message_stop, self.message_sequence
+        return [(int(seq[i]), data[start[i]:stop[i]]) for i in np.flatnonzero(self.message_channel == channel_id)]
 
 
 @dataclass
@@ -170,14 +190,134 @@ def _parse_channel(c: _Cursor) -> ChannelInfo:
     return ChannelInfo(cid, sid, topic, enc)
 
 
-def _walk(c: _Cursor, out: Contents, *, top: bool, dctx: zstandard.ZstdDecompressor) -> bool:
-    """Walk records until the end of ``c`` (a chunk) or the footer (top level); returns
-    whether the footer was reached."""
+_TOP_LEVEL = frozenset({OP_CHANNEL, OP_SCHEMA, OP_CHUNK, OP_METADATA, OP_HEADER, OP_FOOTER, OP_DATA_END})
+"""The top-level records the walk reads; it steps over the others (message indexes, attachments)."""
+
+_local = threading.local()
+
+
+def _decompressor() -> zstandard.ZstdDecompressor:
+    """This thread's zstd decompressor: making one costs about as much as reading a small file."""
+    try:
+        return _local.dctx
+    except AttributeError:
+        _local.dctx = zstandard.ZstdDecompressor()
+        return _local.dctx
+
+
+_PARSED: dict[bytes, ChannelInfo | SchemaInfo] = {}
+"""Channel and schema records seen before, by their bytes: every file of a corpus repeats the
+same few, and parsing one costs more than looking it up."""
+_PARSED_MAX = 4096
+
+
+class _Walk:
+    """One file's pass: what it has found so far, and the messages' offsets block by block."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self.out = Contents()
+        self.dctx = _decompressor()
+        self.declared = np.zeros(1 << 16, dtype=np.bool_)
+        self.blocks: list[bytes] = []
+        self.size = 0
+        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.file_base: int | None = None
+
+    def declare(self, ch: ChannelInfo, c: _Cursor, start: int) -> None:
+        if ch.schema_id and ch.schema_id not in self.out.schemas:
+            raise c.fail(f"channel {ch.topic!r} refers to schema id {ch.schema_id}, which is not declared", start)
+        self.out.channels[ch.id] = ch
+        self.declared[ch.id] = True
+
+    def scan(self, c: _Cursor, arr: np.ndarray, pos: int, base: int, stop_at_other: bool) -> tuple[int, np.ndarray]:
+        """Collect the messages from ``pos`` on (up to the first other record, or all of them
+        with the other records' offsets returned); ``base`` is where ``c.buf`` sits in ``data``."""
+        from cachesim.trace import scan
+
+        room = c.end - pos
+        cap = room // (9 + 22) + 1
+        channel = np.empty(cap, np.uint16)
+        sequence = np.empty(cap, np.uint32)
+        start = np.empty(cap, np.int64)
+        stop = np.empty(cap, np.int64)
+        others = np.empty(0 if stop_at_other else room // 9 + 1, np.int64)
+        status, at, n, m = scan.scan_records(arr, pos, c.end, stop_at_other, self.declared,
+                                             channel, sequence, start, stop, others)
+        if n:
+            start, stop = start[:n], stop[:n]
+            start += base
+            stop += base
+            self.parts.append((channel[:n], sequence[:n], start, stop))
+        if status == scan.OK or status == scan.STOPPED:
+            return at, others[:m]
+        for rec in others[:m]:
+            _inner_record(c, self, int(rec))
+        buf = c.buf
+        if status == scan.CUT_HEADER:
+            raise c.fail("cut inside a record header", at)
+        op, length = _REC.unpack_from(buf, at)
+        if status == scan.OVERRUN:
+            raise c.fail(f"record opcode 0x{op:02x} declares {length} bytes, {c.end - at - 9} left", at)
+        if status == scan.SHORT_MESSAGE:
+            raise c.fail(f"message record too short ({length} bytes)", at)
+        cid = _U16.unpack_from(buf, at + 9)[0]
+        raise c.fail(f"message on channel id {cid}, which no channel record declares", at)
+
+    def add_block(self, data: bytes) -> int:
+        """Append a buffer to ``data``; returns where it starts."""
+        base = self.size
+        self.blocks.append(data)
+        self.size += len(data)
+        return base
+
+    def finish(self) -> Contents:
+        out = self.out
+        out.data = b"".join(self.blocks)
+        if self.parts:
+            cols = list(zip(*self.parts, strict=True))
+            out.message_channel, out.message_sequence, out.message_start, out.message_stop = (
+                c[0] if len(c) == 1 else np.concatenate(c) for c in cols)
+        return out
+
+
+def _record_cursor(c: _Cursor, start: int) -> tuple[int, _Cursor]:
+    """The opcode of the (already bounds-checked) record at ``start`` and a cursor over its body."""
+    op, length = _REC.unpack_from(c.buf, start)
+    body = start + 9
+    return op, _Cursor(c.buf[body:body + length], c.path, c.base + body, c.where)
+
+
+def _inner_record(c: _Cursor, w: _Walk, start: int) -> None:
+    """A record inside a chunk other than a message: only schemas, channels and metadata count."""
+    op, length = _REC.unpack_from(c.buf, start)
+    if op == OP_CHANNEL or op == OP_SCHEMA:
+        key = c.buf[start:start + 9 + length]
+        parsed = _PARSED.get(key)
+        if parsed is None:
+            _, sub = _record_cursor(c, start)
+            parsed = _parse_channel(sub) if op == OP_CHANNEL else _parse_schema(sub)
+            if len(_PARSED) >= _PARSED_MAX:
+                _PARSED.clear()
+            _PARSED[key] = parsed
+        if isinstance(parsed, ChannelInfo):
+            w.declare(parsed, c, start)
+        else:
+            w.out.schemas[parsed.id] = parsed
+        return
+    if op == OP_METADATA:
+        _, sub = _record_cursor(c, start)
+        name = sub.string("metadata name")
+        w.out.metadata[name] = sub.str_map("metadata map")
+
+
+def _walk(c: _Cursor, w: _Walk) -> bool:
+    """Walk the file's top-level records up to the footer; returns whether it was reached."""
     buf = c.buf
+    out = w.out
     unpack_rec = _REC.unpack_from
-    unpack_msg = _MSG.unpack_from
-    payloads, sequences = out.payloads, out.sequences
     pos, end = c.pos, c.end
+    arr: np.ndarray | None = None
     while pos < end:
         start = pos
         if pos + 9 > end:
@@ -190,38 +330,32 @@ def _walk(c: _Cursor, out: Contents, *, top: bool, dctx: zstandard.ZstdDecompres
             c.pos = start
             raise c.fail(f"record opcode 0x{op:02x} declares {length} bytes, {end - body} left")
         if op == OP_MESSAGE:
-            if length < 22:
-                raise c.fail(f"message record too short ({length} bytes)", start)
-            cid, seq = unpack_msg(buf, body)
-            try:
-                payloads[cid].append(buf[body + 22:pos])
-            except KeyError:
-                raise c.fail(f"message on channel id {cid}, which no channel record declares", start) from None
-            sequences[cid].append(seq)
+            if arr is None:
+                arr = np.frombuffer(buf, np.uint8)
+            if w.file_base is None:
+                w.file_base = w.add_block(bytes(buf))
+            pos, _ = w.scan(c, arr, start, w.file_base, stop_at_other=True)
             continue
         c.pos = pos
+        if op not in _TOP_LEVEL:
+            continue
         sub = _Cursor(buf[body:body + length], c.path, c.base + body, c.where)
         if op == OP_CHANNEL:
-            ch = _parse_channel(sub)
-            if ch.schema_id and ch.schema_id not in out.schemas:
-                raise c.fail(f"channel {ch.topic!r} refers to schema id {ch.schema_id}, which is not declared", start)
-            out.channels[ch.id] = ch
-            payloads.setdefault(ch.id, [])
-            sequences.setdefault(ch.id, [])
+            w.declare(_parse_channel(sub), c, start)
         elif op == OP_SCHEMA:
             sch = _parse_schema(sub)
             out.schemas[sch.id] = sch
-        elif op == OP_CHUNK and top:
-            _walk_chunk(sub, out, dctx)
+        elif op == OP_CHUNK:
+            _walk_chunk(sub, w)
         elif op == OP_METADATA:
             name = sub.string("metadata name")
             out.metadata[name] = sub.str_map("metadata map")
-        elif op == OP_HEADER and top:
+        elif op == OP_HEADER:
             out.profile = sub.string("header profile")
-        elif op == OP_FOOTER and top:
+        elif op == OP_FOOTER:
             c.pos = body
             return True
-        elif op == OP_DATA_END and top:
+        elif op == OP_DATA_END:
             out.data_end = (start, sub.u32("data section crc"))
             # What follows is the summary section: indexes and repeats of what we have read.
             return _expect_footer(c)
@@ -244,7 +378,7 @@ def _expect_footer(c: _Cursor) -> bool:
     return False
 
 
-def _walk_chunk(c: _Cursor, out: Contents, dctx: zstandard.ZstdDecompressor) -> None:
+def _walk_chunk(c: _Cursor, w: _Walk) -> None:
     chunk_at = c.base - 9
     c.need(_CHUNK.size, "chunk header")
     _, _, size, crc = _CHUNK.unpack_from(c.buf, 0)
@@ -259,7 +393,7 @@ def _walk_chunk(c: _Cursor, out: Contents, dctx: zstandard.ZstdDecompressor) -> 
         raise TraceError(c.path, f"chunk at byte {chunk_at}", f"declares {size} uncompressed bytes, more than cachesim accepts ({_MAX_CHUNK})")
     if compression == "zstd":
         try:
-            data = dctx.decompress(bytes(data), max_output_size=size)
+            data = w.dctx.decompress(bytes(data), max_output_size=size)
         except (zstandard.ZstdError, MemoryError) as exc:
             raise TraceError(c.path, f"chunk at byte {chunk_at}", f"zstd data is corrupt ({exc})") from None
     elif compression == "":
@@ -270,7 +404,10 @@ def _walk_chunk(c: _Cursor, out: Contents, dctx: zstandard.ZstdDecompressor) -> 
         raise TraceError(c.path, f"chunk at byte {chunk_at}", f"decompressed to {len(data)} bytes, header says {size}")
     if crc and zlib.crc32(data) != crc:
         raise TraceError(c.path, f"chunk at byte {chunk_at}", "checksum mismatch: the chunk is corrupt")
-    _walk(_Cursor(data, c.path, 0, where), out, top=False, dctx=dctx)
+    inner = _Cursor(data, c.path, 0, where)
+    _, others = w.scan(inner, np.frombuffer(data, np.uint8), 0, w.add_block(data), stop_at_other=False)
+    for rec in others:
+        _inner_record(inner, w, int(rec))
 
 
 def _check_crcs(path: str, data: bytes) -> bool:
@@ -306,18 +443,18 @@ def read_contents(path: str, data: bytes | None = None) -> Contents:
     if data[:8] != MAGIC:
         raise TraceError(path, "header", "not an MCAP file (bad magic bytes)")
     complete = _check_crcs(path, data)
-    out = Contents()
+    w = _Walk(path)
     c = _Cursor(data, path)
     c.pos = 8
     try:
-        found_footer = _walk(c, out, top=True, dctx=zstandard.ZstdDecompressor())
+        found_footer = _walk(c, w)
     except TraceError as exc:
         if complete:
             raise
         raise TraceError(path, exc.record, f"file is truncated ({len(data)} bytes, no footer): {exc.message}") from None
     if not complete or not found_footer or c.pos + _FOOTER_LEN - 9 + 8 != len(data):
         raise TraceError(path, "footer", f"file is truncated ({len(data)} bytes): no footer record at the end")
-    return out
+    return w.finish()
 
 
 def read_summary(path: str) -> Summary:

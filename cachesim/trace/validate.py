@@ -153,7 +153,7 @@ class _Checker:
                 self.add(record, f"schema must be {_TOPIC_SCHEMA[kind]!r} (jsonschema); got {got}")
                 continue
             good = out.setdefault(kind, {}).setdefault(ch.topic, [])
-            for seq, blob in zip(self.c.sequences[ch.id], self.c.payloads[ch.id], strict=True):
+            for seq, blob in self.c.channel_messages(ch.id):
                 where = f"{ch.topic} #{seq}"
                 try:
                     msg = json.loads(blob)
