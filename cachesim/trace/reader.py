@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections import deque
 from collections.abc import Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +30,8 @@ from cachesim.trace.episode import (
 from cachesim.trace.records import Contents, read_contents
 
 TRACE_SUFFIX = ".mcap"
+
+_PARSE_THREADS = 2
 
 
 def decode_episode_record(path: str, metadata: dict[str, dict[str, str]]) -> dict[str, Any]:
@@ -175,26 +179,28 @@ def _ids(column: pl.Series, names: tuple[str, ...], alias: str) -> pl.Series:
     return column.cast(pl.Enum(names)).to_physical().cast(pl.Int16).alias(alias)
 
 
-def _decode_group(group: list[_Source]) -> dict[str, list[pl.DataFrame]]:
-    """Decode the messages of files that share agents, plan types and metadata fields in one
-    polars call, check them, and split them back into one frame per file and kind."""
+def _parse(text: bytes, rows: int, schema: dict[str, pl.DataType]) -> pl.DataFrame | None:
+    """The NDJSON lines as a frame of ``schema``, or None when they do not all parse."""
+    try:
+        df = pl.read_ndjson(text, schema=schema) if rows else pl.DataFrame(schema=schema)
+    except Exception:  # noqa: BLE001 - polars raises several kinds; the caller names the record
+        return None
+    return df if df.height == rows else None
+
+
+def _decode_group(group: list[_Source], key: np.ndarray, df: pl.DataFrame | None) -> dict[str, list[pl.DataFrame]]:
+    """Check the parsed messages of files that share agents, plan types and metadata fields,
+    and split them back into one frame per file and kind."""
     info = group[0].info
-    text, key = _ndjson(group)
     ranks = _ranks(info)
     per_file = np.bincount(key // ranks, minlength=len(_KINDS) * len(group)).reshape(len(_KINDS), len(group))
     counts = {kind: per_file[k].tolist() for k, kind in enumerate(_KINDS)}
     sizes = per_file.sum(axis=1).tolist()
-    rows = len(key)
-    schema = _union_schema(info)
-    try:
-        df = pl.read_ndjson(text, schema=schema) if rows else pl.DataFrame(schema=schema)
-    except Exception:  # noqa: BLE001 - polars raises several kinds; the record is named below
-        df = None
-    if df is None or df.height != rows:
+    if df is None:
         for kind in _KINDS:
             for src in group:
                 _raise_first_bad(src, kind)
-        raise TraceError(group[0].path, "messages", f"could not decode {rows} messages")
+        raise TraceError(group[0].path, "messages", f"could not decode {len(key)} messages")
     try:
         typed = [_ids(df.get_column("agent"), info.agent_ids, "agent_idx"),
                  _ids(df.get_column("plan_type"), info.plan_types, "plan_type_id")]
@@ -317,18 +323,33 @@ def _group_key(info: EpisodeInfo) -> tuple:
     return (info.agent_ids, info.plan_types, tuple((f.name, f.type) for f in info.metadata_fields))
 
 
+class _Run:
+    """Files that share agents, plan types and metadata fields, decoded together: their JSON
+    is parsed on a worker thread (polars releases the GIL) while the caller goes on reading
+    and splitting other runs."""
+
+    def __init__(self, pool: ThreadPoolExecutor, group: list[_Source]) -> None:
+        self.group = group
+        text, self.key = _ndjson(group)
+        self.parsed = pool.submit(_parse, text, len(self.key), _union_schema(group[0].info))
+
+    def episodes(self) -> list[Episode]:
+        frames = _decode_group(self.group, self.key, self.parsed.result())
+        return [Episode(info=src.info, decisions=frames["decision"][j], llm_calls=frames["llm_call"][j],
+                        events=frames["event"][j], path=src.path) for j, src in enumerate(self.group)]
+
+
 def _decode_sources(sources: list[_Source]) -> list[Episode]:
     """Episodes of many files, decoded together where their vocabularies agree."""
     groups: dict[tuple, list[int]] = {}
     for k, src in enumerate(sources):
         groups.setdefault(_group_key(src.info), []).append(k)
     out: list[Episode | None] = [None] * len(sources)
-    for members in groups.values():
-        group = [sources[k] for k in members]
-        frames = _decode_group(group)
-        for j, k in enumerate(members):
-            out[k] = Episode(info=sources[k].info, decisions=frames["decision"][j], llm_calls=frames["llm_call"][j],
-                             events=frames["event"][j], path=sources[k].path)
+    with ThreadPoolExecutor(max_workers=_PARSE_THREADS) as pool:
+        runs = [(members, _Run(pool, [sources[k] for k in members])) for members in groups.values()]
+        for members, run in runs:
+            for k, ep in zip(members, run.episodes(), strict=True):
+                out[k] = ep
     return out  # type: ignore[return-value]
 
 
@@ -379,19 +400,26 @@ def read_episodes(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str
                   batch_messages: int = 200_000, include_train: bool = False) -> Iterator[Episode]:
     """Stream the episodes of many files or directories, in order.
 
-    Directories expand as in :func:`trace_paths`. Files are read a batch at a time (up to
-    ``batch_messages`` messages, at least one file) and
-    decoded together, which amortises the per-call cost of the decoder over small files while
-    keeping memory bounded by the batch.
+    Directories expand as in :func:`trace_paths`. Consecutive files that share agents, plan
+    types and metadata fields (a corpus directory's files do) are decoded together, up to
+    ``batch_messages`` messages at a time, which amortises the per-call cost of the decoder over
+    small files; one batch is decoded while the next is read, and memory stays bounded by two
+    batches.
     """
-    batch: list[_Source] = []
-    size = 0
-    for p in trace_paths(paths, include_train=include_train):
-        contents = read_contents(str(p))
-        batch.append(_source(str(p), contents))
-        size += contents.message_count
-        if size >= batch_messages:
-            yield from _decode_sources(batch)
-            batch, size = [], 0
-    if batch:
-        yield from _decode_sources(batch)
+    with ThreadPoolExecutor(max_workers=_PARSE_THREADS) as pool:
+        pending: deque[_Run] = deque()
+        batch: list[_Source] = []
+        size = 0
+        for p in trace_paths(paths, include_train=include_train):
+            src = _source(str(p), read_contents(str(p)))
+            if batch and (size >= batch_messages or _group_key(src.info) != _group_key(batch[0].info)):
+                pending.append(_Run(pool, batch))
+                batch, size = [], 0
+                while len(pending) > 1:
+                    yield from pending.popleft().episodes()
+            batch.append(src)
+            size += src.contents.message_count
+        if batch:
+            pending.append(_Run(pool, batch))
+        while pending:
+            yield from pending.popleft().episodes()
