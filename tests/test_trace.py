@@ -196,6 +196,21 @@ def test_reader_splits_a_batch_back_into_its_files(tmp_path):
     assert [e.llm_calls.height for e in eps] == [0, 0, 0]
 
 
+def test_streaming_yields_good_episodes_before_a_bad_file_and_can_stop_early(tmp_path):
+    """Batches are decoded ahead on a thread; errors still surface in file order, and a
+    consumer that stops early leaves nothing running."""
+    a = write_small(tmp_path / "a.mcap")
+    b = write_raw(tmp_path / "b.mcap", make_info(plan_types=("fly",)).to_json(), [("/decisions/alice", decision())])
+    c = write_small(tmp_path / "c.mcap")
+    it = read_episodes([a, b, c])
+    assert next(it).path == str(a)
+    with pytest.raises(TraceError, match=r"b.mcap: /decisions/alice #0: plan type 'explore'"):
+        next(it)
+    it = read_episodes([a, c, a], batch_messages=1)
+    assert next(it).path == str(a)
+    it.close()
+
+
 # -- property test: any episode the writer accepts reads back unchanged ----------------------
 
 _types = st.lists(st.text("abcdefgh ", min_size=1, max_size=8).map(str.strip).filter(bool),

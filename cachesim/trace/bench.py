@@ -3,7 +3,9 @@ own stream reader iterating the same files (raw records, no JSON decoding).
 
 Both sides read every file from disk, decompress its chunks and visit every message; ours also
 decodes the JSON into typed polars columns and checks it. Timings are the best of ``repeat``
-runs, which is the figure least disturbed by other load on the machine.
+runs, which is the figure least disturbed by other load on the machine. The raw reader runs on
+one thread; ours parses JSON on polars' threads while it reads the next files, so the table
+also gives the CPU time of each side's best run (all threads).
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ class IngestResult:
     messages: int
     ours_s: float
     mcap_raw_s: float
+    ours_cpu_s: float
+    mcap_raw_cpu_s: float
 
     @property
     def ours_rate(self) -> float:
@@ -60,16 +64,17 @@ def _ours(paths: Sequence[Path]) -> int:
 def ingest(paths, repeat: int = 5) -> IngestResult:
     """Time both readers over the same trace files (or directories)."""
     files = trace_paths(paths, include_train=True)
-    best = {"ours": float("inf"), "raw": float("inf")}
+    best = {"ours": (float("inf"), 0.0), "raw": (float("inf"), 0.0)}
     counts = {}
     for _ in range(repeat):
         for name, fn in (("raw", _raw), ("ours", _ours)):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             counts[name] = fn(files)
-            best[name] = min(best[name], time.perf_counter() - t)
+            run = (time.perf_counter() - t, time.process_time() - c)
+            best[name] = min(best[name], run)
     if counts["raw"] != counts["ours"]:
         raise RuntimeError(f"readers disagree on the message count: mcap {counts['raw']}, ours {counts['ours']}")
-    return IngestResult(len(files), counts["ours"], best["ours"], best["raw"])
+    return IngestResult(len(files), counts["ours"], best["ours"][0], best["raw"][0], best["ours"][1], best["raw"][1])
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -81,9 +86,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=7)
     args = parser.parse_args(argv)
     r = ingest(args.paths, repeat=args.repeat)
-    print(f"ingest (best of {args.repeat})                 files  messages      s  messages/s   ratio")
-    print(f"  cachesim read_episodes -> columns {r.files:6d} {r.messages:9d} {r.ours_s:6.3f} {r.ours_rate:11,.0f}  {r.ratio:6.2f}")
-    print(f"  mcap StreamReader, raw records    {r.files:6d} {r.messages:9d} {r.mcap_raw_s:6.3f} {r.mcap_rate:11,.0f}    1.00")
+    print(f"ingest (best of {args.repeat})                 files  messages      s  messages/s   ratio  CPU s")
+    print(f"  cachesim read_episodes -> columns {r.files:6d} {r.messages:9d} {r.ours_s:6.3f} {r.ours_rate:11,.0f}"
+          f"  {r.ratio:6.2f}  {r.ours_cpu_s:5.3f}")
+    print(f"  mcap StreamReader, raw records    {r.files:6d} {r.messages:9d} {r.mcap_raw_s:6.3f} {r.mcap_rate:11,.0f}"
+          f"    1.00  {r.mcap_raw_cpu_s:5.3f}")
     return 0
 
 
