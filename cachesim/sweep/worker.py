@@ -22,7 +22,7 @@ from cachesim.engine.sim import EngineConfig
 from cachesim.policies import WarmStart
 from cachesim.replay import replay
 from cachesim.trace import Episode, read_episodes
-from cachesim.trace.reader import episode_from_contents
+from cachesim.trace.reader import episodes_from_contents
 from cachesim.trace.records import read_contents
 
 CACHE_FILE_BYTES = 64 << 20
@@ -156,8 +156,8 @@ def _decode(ref: CorpusRef) -> Iterator[Episode]:
     import ray
 
     data = ray.get(ref.payload[0])
-    for p in ref.traces:
-        yield episode_from_contents(p, read_contents(p, data[p]))
+    yield from episodes_from_contents(((p, read_contents(p, data[p])) for p in ref.traces),
+                                      batch_messages=STREAM_MESSAGES)
 
 
 def _batches(it: Iterator[Episode], n: int) -> Iterator[list[Episode]]:

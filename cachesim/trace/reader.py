@@ -11,7 +11,7 @@ import json
 import os
 from collections import deque
 from collections.abc import Iterable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -324,33 +324,22 @@ def _group_key(info: EpisodeInfo) -> tuple:
 
 
 class _Run:
-    """Files that share agents, plan types and metadata fields, decoded together: their JSON
-    is parsed on a worker thread (polars releases the GIL) while the caller goes on reading
-    and splitting other runs."""
+    """Files that share agents, plan types and metadata fields, decoded together. With a
+    pool, their JSON is parsed on a worker thread (polars releases the GIL) while the caller
+    goes on reading and splitting other runs."""
 
-    def __init__(self, pool: ThreadPoolExecutor, group: list[_Source]) -> None:
+    def __init__(self, group: list[_Source], pool: ThreadPoolExecutor | None = None) -> None:
         self.group = group
         text, self.key = _ndjson(group)
-        self.parsed = pool.submit(_parse, text, len(self.key), _union_schema(group[0].info))
+        args = (text, len(self.key), _union_schema(group[0].info))
+        self.parsed: Future[pl.DataFrame | None] | pl.DataFrame | None = (
+            pool.submit(_parse, *args) if pool is not None else _parse(*args))
 
     def episodes(self) -> list[Episode]:
-        frames = _decode_group(self.group, self.key, self.parsed.result())
+        df = self.parsed.result() if isinstance(self.parsed, Future) else self.parsed
+        frames = _decode_group(self.group, self.key, df)
         return [Episode(info=src.info, decisions=frames["decision"][j], llm_calls=frames["llm_call"][j],
                         events=frames["event"][j], path=src.path) for j, src in enumerate(self.group)]
-
-
-def _decode_sources(sources: list[_Source]) -> list[Episode]:
-    """Episodes of many files, decoded together where their vocabularies agree."""
-    groups: dict[tuple, list[int]] = {}
-    for k, src in enumerate(sources):
-        groups.setdefault(_group_key(src.info), []).append(k)
-    out: list[Episode | None] = [None] * len(sources)
-    with ThreadPoolExecutor(max_workers=_PARSE_THREADS) as pool:
-        runs = [(members, _Run(pool, [sources[k] for k in members])) for members in groups.values()]
-        for members, run in runs:
-            for k, ep in zip(members, run.episodes(), strict=True):
-                out[k] = ep
-    return out  # type: ignore[return-value]
 
 
 def _source(path: str, contents: Contents) -> _Source:
@@ -359,7 +348,36 @@ def _source(path: str, contents: Contents) -> _Source:
 
 def episode_from_contents(path: str, contents: Contents) -> Episode:
     """Build the Episode from a file's records."""
-    return _decode_sources([_source(path, contents)])[0]
+    return _Run([_source(path, contents)]).episodes()[0]
+
+
+def episodes_from_contents(files: Iterable[tuple[str, Contents]], *,
+                           batch_messages: int = 200_000) -> Iterator[Episode]:
+    """Stream the episodes of ``(path, contents)`` pairs, in order.
+
+    Consecutive files that share agents, plan types and metadata fields (a corpus directory's
+    files do) are decoded together, up to ``batch_messages`` messages at a time, which amortises
+    the per-call cost of the decoder over small files. One batch is decoded while the next is
+    taken from ``files`` (read from disk, for :func:`read_episodes`), and memory stays bounded by
+    two batches.
+    """
+    with ThreadPoolExecutor(max_workers=_PARSE_THREADS) as pool:
+        pending: deque[_Run] = deque()
+        batch: list[_Source] = []
+        size = 0
+        for path, contents in files:
+            src = _source(path, contents)
+            if batch and (size >= batch_messages or _group_key(src.info) != _group_key(batch[0].info)):
+                pending.append(_Run(batch, pool))
+                batch, size = [], 0
+                while len(pending) > 1:
+                    yield from pending.popleft().episodes()
+            batch.append(src)
+            size += contents.message_count
+        if batch:
+            pending.append(_Run(batch, pool))
+        while pending:
+            yield from pending.popleft().episodes()
 
 
 def read_episode(path: str | os.PathLike[str]) -> Episode:
@@ -400,26 +418,8 @@ def read_episodes(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str
                   batch_messages: int = 200_000, include_train: bool = False) -> Iterator[Episode]:
     """Stream the episodes of many files or directories, in order.
 
-    Directories expand as in :func:`trace_paths`. Consecutive files that share agents, plan
-    types and metadata fields (a corpus directory's files do) are decoded together, up to
-    ``batch_messages`` messages at a time, which amortises the per-call cost of the decoder over
-    small files; one batch is decoded while the next is read, and memory stays bounded by two
-    batches.
+    Directories expand as in :func:`trace_paths`; decoding is batched as in
+    :func:`episodes_from_contents`.
     """
-    with ThreadPoolExecutor(max_workers=_PARSE_THREADS) as pool:
-        pending: deque[_Run] = deque()
-        batch: list[_Source] = []
-        size = 0
-        for p in trace_paths(paths, include_train=include_train):
-            src = _source(str(p), read_contents(str(p)))
-            if batch and (size >= batch_messages or _group_key(src.info) != _group_key(batch[0].info)):
-                pending.append(_Run(pool, batch))
-                batch, size = [], 0
-                while len(pending) > 1:
-                    yield from pending.popleft().episodes()
-            batch.append(src)
-            size += src.contents.message_count
-        if batch:
-            pending.append(_Run(pool, batch))
-        while pending:
-            yield from pending.popleft().episodes()
+    files = ((str(p), read_contents(str(p))) for p in trace_paths(paths, include_train=include_train))
+    yield from episodes_from_contents(files, batch_messages=batch_messages)
