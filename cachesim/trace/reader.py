@@ -32,6 +32,7 @@ from cachesim.trace.records import Contents, read_contents
 TRACE_SUFFIX = ".mcap"
 
 _PARSE_THREADS = 2
+_OUTCOME_ENUM = pl.Enum(OUTCOMES)
 
 
 def decode_episode_record(path: str, metadata: dict[str, dict[str, str]]) -> dict[str, Any]:
@@ -239,7 +240,12 @@ def _passes(part: pl.DataFrame, kind: str) -> bool:
         return False
     if nulls["agent_idx"] != nulls["agent"] or nulls["plan_type_id"] != nulls["plan_type"]:
         return False
-    return kind != "decision" or bool(part.get_column("outcome").is_in(list(OUTCOMES)).all())
+    if kind == "decision":
+        try:
+            part.get_column("outcome").cast(_OUTCOME_ENUM)
+        except pl.exceptions.InvalidOperationError:
+            return False
+    return True
 
 
 def _checks() -> list[tuple[pl.Expr, str]]:

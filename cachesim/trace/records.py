@@ -214,8 +214,10 @@ _PARSED_MAX = 4096
 class _Walk:
     """One file's pass: what it has found so far, and the messages' offsets block by block."""
 
-    def __init__(self, path: str) -> None:
+    def __init__(self, path: str, ends: tuple[int, int] | None = None) -> None:
         self.path = path
+        self.ends = ends
+        """Where the data-end and footer records are, when the file's tail has been checked."""
         self.out = Contents()
         self.dctx = _decompressor()
         self.declared = np.zeros(1 << 16, dtype=np.bool_)
@@ -358,7 +360,12 @@ def _walk(c: _Cursor, w: _Walk) -> bool:
         elif op == OP_DATA_END:
             out.data_end = (start, sub.u32("data section crc"))
             # What follows is the summary section: indexes and repeats of what we have read.
-            return _expect_footer(c)
+            if w.ends is None:
+                return _expect_footer(c)
+            if start != w.ends[0]:
+                raise c.fail(f"data-end record before the end of the data section (at byte {w.ends[0]})", start)
+            c.pos = w.ends[1] + 9
+            return True
     return False
 
 
@@ -410,12 +417,13 @@ def _walk_chunk(c: _Cursor, w: _Walk) -> None:
         _inner_record(inner, w, int(rec))
 
 
-def _check_crcs(path: str, data: bytes) -> bool:
-    """Verify the summary and data-section checksums of a complete file; returns False when
-    the file does not end in a footer (it was cut short)."""
+def _check_crcs(path: str, data: bytes) -> tuple[int, int] | None:
+    """Verify the summary and data-section checksums of a complete file; returns where its
+    data-end and footer records are, or None when the file does not end in a footer (it was
+    cut short)."""
     footer_at = len(data) - 8 - _FOOTER_LEN
     if footer_at < 8 or data[-8:] != MAGIC or data[footer_at] != OP_FOOTER:
-        return False
+        return None
     summary_start, _, summary_crc = struct.unpack_from("<QQI", data, footer_at + 9)
     if summary_start and not 8 <= summary_start <= footer_at:
         raise TraceError(path, "footer", f"summary offset {summary_start} is outside the file: the footer is corrupt")
@@ -425,9 +433,9 @@ def _check_crcs(path: str, data: bytes) -> bool:
     if data_end_at < 8 or data[data_end_at] != OP_DATA_END or data[data_end_at + 1:data_end_at + 9] != b"\x04" + bytes(7):
         raise TraceError(path, f"byte {max(data_end_at, 0)}", "no data-end record before the summary section: the file is corrupt")
     (data_crc,) = _U32.unpack_from(data, data_end_at + 9)
-    if data_crc and zlib.crc32(data[:data_end_at]) != data_crc:
+    if data_crc and zlib.crc32(memoryview(data)[:data_end_at]) != data_crc:
         raise TraceError(path, "data section", "checksum mismatch: the data section is corrupt")
-    return True
+    return data_end_at, footer_at
 
 
 def read_contents(path: str, data: bytes | None = None) -> Contents:
@@ -442,8 +450,9 @@ def read_contents(path: str, data: bytes | None = None) -> Contents:
         raise TraceError(path, "header", "file is empty")
     if data[:8] != MAGIC:
         raise TraceError(path, "header", "not an MCAP file (bad magic bytes)")
-    complete = _check_crcs(path, data)
-    w = _Walk(path)
+    ends = _check_crcs(path, data)
+    complete = ends is not None
+    w = _Walk(path, ends)
     c = _Cursor(data, path)
     c.pos = 8
     try:
