@@ -13,6 +13,7 @@ from collections import deque
 from collections.abc import Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -116,15 +117,20 @@ class _Source:
     contents: Contents
     info: EpisodeInfo
 
+    @cached_property
+    def channel_ids(self) -> dict[str, int]:
+        """Channel id by topic."""
+        return self.contents.topic_channels()
+
     def topics(self, kind: str) -> list[str]:
-        have = self.contents.topic_channels()
+        have = self.channel_ids
         if kind == "event":
             return [S.EVENT_TOPIC] if S.EVENT_TOPIC in have else []
         return [t for a in self.info.agent_ids if (t := _TOPICS[kind].format(agent=a)) in have]
 
     def messages(self, kind: str) -> list[tuple[str, int, bytes]]:
         """``(topic, sequence number, payload)`` of the messages of one kind, in decode order."""
-        ids = self.contents.topic_channels()
+        ids = self.channel_ids
         return [(topic, seq, blob) for topic in self.topics(kind)
                 for seq, blob in self.contents.channel_messages(ids[topic])]
 
@@ -154,7 +160,7 @@ def _ndjson(group: list[_Source]) -> tuple[bytes, np.ndarray]:
     for f, src in enumerate(group):
         c = src.contents
         if c.message_count:
-            ids = c.topic_channels()
+            ids = src.channel_ids
             rank = np.full(max(c.channels) + 1, -1, dtype=np.int64)
             for k, kind in enumerate(_KINDS):
                 for r, topic in enumerate(src.topics(kind)):
@@ -292,14 +298,12 @@ def _raise_check(group: list[_Source], df: pl.DataFrame, counts: dict[str, list[
 
 
 def _is_sorted(files: np.ndarray, df: pl.DataFrame, keys: list[str]) -> bool:
-    """Whether rows are already in lexicographic order of file then ``keys`` (writers emit
-    them so, and skipping the sort saves most of the decode time)."""
+    """Whether rows, which come grouped by file in file order, are already in order of
+    ``keys`` within each file (writers emit them so, and skipping the sort saves most of the
+    decode time)."""
     if df.height < 2:
         return True
-    d = np.diff(files)
-    if (d < 0).any():
-        return False
-    ties = d == 0
+    ties = np.diff(files) == 0
     for key in keys:
         d = np.diff(df.get_column(key).to_numpy().astype(np.int64, copy=False))
         if (ties & (d < 0)).any():

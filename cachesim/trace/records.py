@@ -190,8 +190,10 @@ def _parse_channel(c: _Cursor) -> ChannelInfo:
     return ChannelInfo(cid, sid, topic, enc)
 
 
-_TOP_LEVEL = frozenset({OP_CHANNEL, OP_SCHEMA, OP_CHUNK, OP_METADATA, OP_HEADER, OP_FOOTER, OP_DATA_END})
-"""The top-level records the walk reads; it steps over the others (message indexes, attachments)."""
+_DEFINITIONS = frozenset({OP_CHANNEL, OP_SCHEMA, OP_METADATA})
+_TOP_LEVEL = frozenset({OP_CHUNK, OP_HEADER, OP_FOOTER, OP_DATA_END})
+"""The other top-level records the walk reads; it steps over the rest (message indexes,
+attachments)."""
 
 _local = threading.local()
 
@@ -254,7 +256,7 @@ class _Walk:
         if status == scan.OK or status == scan.STOPPED:
             return at, others[:m]
         for rec in others[:m]:
-            _inner_record(c, self, int(rec))
+            _definition_record(c, self, int(rec))
         buf = c.buf
         if status == scan.CUT_HEADER:
             raise c.fail("cut inside a record header", at)
@@ -290,8 +292,9 @@ def _record_cursor(c: _Cursor, start: int) -> tuple[int, _Cursor]:
     return op, _Cursor(c.buf[body:body + length], c.path, c.base + body, c.where)
 
 
-def _inner_record(c: _Cursor, w: _Walk, start: int) -> None:
-    """A record inside a chunk other than a message: only schemas, channels and metadata count."""
+def _definition_record(c: _Cursor, w: _Walk, start: int) -> None:
+    """A schema, channel or metadata record, at the top level or in a chunk; other records
+    inside a chunk mean nothing to cachesim and are stepped over."""
     op, length = _REC.unpack_from(c.buf, start)
     if op == OP_CHANNEL or op == OP_SCHEMA:
         key = c.buf[start:start + 9 + length]
@@ -339,19 +342,14 @@ def _walk(c: _Cursor, w: _Walk) -> bool:
             pos, _ = w.scan(c, arr, start, w.file_base, stop_at_other=True)
             continue
         c.pos = pos
+        if op in _DEFINITIONS:
+            _definition_record(c, w, start)
+            continue
         if op not in _TOP_LEVEL:
             continue
         sub = _Cursor(buf[body:body + length], c.path, c.base + body, c.where)
-        if op == OP_CHANNEL:
-            w.declare(_parse_channel(sub), c, start)
-        elif op == OP_SCHEMA:
-            sch = _parse_schema(sub)
-            out.schemas[sch.id] = sch
-        elif op == OP_CHUNK:
+        if op == OP_CHUNK:
             _walk_chunk(sub, w)
-        elif op == OP_METADATA:
-            name = sub.string("metadata name")
-            out.metadata[name] = sub.str_map("metadata map")
         elif op == OP_HEADER:
             out.profile = sub.string("header profile")
         elif op == OP_FOOTER:
@@ -414,7 +412,7 @@ def _walk_chunk(c: _Cursor, w: _Walk) -> None:
     inner = _Cursor(data, c.path, 0, where)
     _, others = w.scan(inner, np.frombuffer(data, np.uint8), 0, w.add_block(data), stop_at_other=False)
     for rec in others:
-        _inner_record(inner, w, int(rec))
+        _definition_record(inner, w, int(rec))
 
 
 def _check_crcs(path: str, data: bytes) -> tuple[int, int] | None:
