@@ -19,6 +19,7 @@ import polars as pl
 
 from cachesim.errors import ConfigError
 from cachesim.trace.episode import Episode, EpisodeInfo
+from cachesim.trace.schema import LOOP_MODELS
 
 US = 1_000_000
 """Wall-clock time is kept in integer microseconds."""
@@ -252,7 +253,8 @@ agent's rows ``AG[agent] = (lo, hi)``, the durations of each plan type ``TD_VAL[
 TD_OFF[t+1]]``, the recorded call latencies, output tokens per recorded call per row, and
 scalars ``I`` (:data:`EP_I`) and ``F`` (:data:`EP_F`)."""
 
-EP_N_ROWS, EP_N_AGENTS, EP_N_TYPES, EP_SPS, EP_BUDGET, EP_FALLBACK_LAT, EP_ALL_MASK = range(7)
+EP_N_ROWS, EP_N_AGENTS, EP_N_TYPES, EP_SPS, EP_BUDGET, EP_FALLBACK_LAT, EP_ALL_MASK, EP_LOOP = range(8)
+"""``EP_LOOP``: the episode's loop model, an index into :data:`~cachesim.trace.schema.LOOP_MODELS`."""
 EP_MEDIAN_DUR, EP_FALLBACK_OUT = range(2)
 
 
@@ -290,8 +292,9 @@ def _build_ep(d: EpisodeData, models: tuple[str, str]) -> Ep:
     outpc = np.array([(d.out_tok[r] / d.n_calls[r]) if d.n_calls[r] else float(d.fallback_out) for r in range(n)],
                      dtype=np.float64)
     lat = d.call_latencies_us
-    I = np.zeros(7, dtype=np.int64)  # noqa: E741
-    I[:] = (n, d.n_agents, d.n_types, d.sps_us, d.budget, int(np.median(lat)) if lat else 0, d.all_types_mask)
+    I = np.zeros(8, dtype=np.int64)  # noqa: E741
+    I[:] = (n, d.n_agents, d.n_types, d.sps_us, d.budget, int(np.median(lat)) if lat else 0, d.all_types_mask,
+            LOOP_MODELS.index(d.info.loop))
     F = np.array([d.median_dur, float(d.fallback_out)], dtype=np.float64)
     return Ep(rows, tok, ag, off, np.array(vals, dtype=np.int64), np.array(lat, dtype=np.int64), outpc, I, F)
 

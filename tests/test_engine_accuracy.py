@@ -5,7 +5,8 @@ predictor is right on 47 % (a wrong plan became the next lookup's context, and t
 lookup that followed repeated it), and a cold cache never hit (every learned range was a point
 in every field, the clock included). These tests pin the fixed behaviour: closed forms on tiny
 episodes, a trace whose successor is a function of the previous plan type, and the bundled
-TDW-MAT traces against the offline top-1 predictor of the same episodes.
+TDW-MAT traces against the offline top-1 predictor of the same episodes, under the paper's textbook
+loop (the CoELA loop's unfiltered fallback turns misses into hits of lower accuracy).
 """
 
 from __future__ import annotations
@@ -113,17 +114,18 @@ def test_warm_tdw_mat_hits_are_about_as_right_as_the_offline_top1(tdw_mat: tuple
     # against 0.47)
     bound = p - 3 * math.sqrt(p * (1 - p) / n)
     for seed in (0, 1):
-        t = replay(evals, strategy="agenticcache", delay="lognormal", seed=seed, prefill=train).totals
+        t = replay(evals, strategy="agenticcache:loop=textbook", delay="lognormal", seed=seed, prefill=train).totals
         assert t["hits"] >= 0.4 * t["decisions"]
         assert t["right_hits"] / t["hits"] >= bound, (seed, t["right_hits"] / t["hits"], p, bound)
 
 
 def test_a_cold_tdw_mat_cache_learns_within_the_episode(tdw_mat: tuple[list, list]) -> None:
     evals, _ = tdw_mat
-    r = replay(evals, strategy="agenticcache", delay="lognormal", seed=0)
+    r = replay(evals, strategy="agenticcache:loop=textbook", delay="lognormal", seed=0)
     t = r.totals
     assert t["hits"] >= 0.25 * t["decisions"] and t["right_hits"] >= 0.4 * t["hits"]
-    strict = replay(evals, strategy="agenticcache", policy="agenticcache:min_obs=1,clock_fields=", delay="lognormal").totals
+    strict = replay(evals, strategy="agenticcache:loop=textbook", policy="agenticcache:min_obs=1,clock_fields=",
+                    delay="lognormal").totals
     # every learned range a point, the step included (the first version): only a decision at the
     # very state and step of an earlier answer (a refused try decided again at once) can hit
     assert strict["hits"] <= 0.05 * t["hits"]

@@ -57,8 +57,8 @@ class Cache:
         self.dr = Draws(U, Z, np.zeros(N_STREAMS + 1, dtype=np.int64), np.zeros(1, dtype=np.int64))
         self.unknown_seeds = self.pd.unknown_seeds
 
-    def predict(self, a, ctx, row, exclude=0):
-        return int(self.h.predict(self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude))
+    def predict(self, a, ctx, row, exclude=0, relax=0):
+        return int(self.h.predict(self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude, relax))
 
     def confirm(self, a, ctx, row, t):
         self.h.confirm(self.ps, self.pd, self.ki, self.kf, a, ctx, row, t)
@@ -304,7 +304,7 @@ def executed(ps, pd, ki, a, t):
     ps.prev[a] = t
 
 
-def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude):
+def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
     best = -1
     for t in range(pd.n_types):
         c = ps.counts[a, ctx, t]

@@ -84,8 +84,8 @@ class Hooks:
     def executed(self, a: int, t: int) -> None:
         self.h["executed"](self.ps, self.pd, self.ki, a, t)
 
-    def predict(self, a: int, ctx: int, row: int, exclude: int = 0) -> int:
-        return int(self.h["predict"](self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude))
+    def predict(self, a: int, ctx: int, row: int, exclude: int = 0, relax: bool = False) -> int:
+        return int(self.h["predict"](self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude, int(relax)))
 
     def confirm(self, a: int, ctx: int, row: int, t: int) -> None:
         self.h["confirm"](self.ps, self.pd, self.ki, self.kf, a, ctx, row, t)
@@ -156,7 +156,8 @@ def scenarios(draw):
     mod = (n_types + 1) ** (order - 1)
     ops = []
     for _ in range(draw(st.integers(1, 40))):
-        kind = draw(st.sampled_from(["executed", "predict", "predict", "predict", "confirm", "correct", "insert", "insert"]))
+        kind = draw(st.sampled_from(["executed", "predict", "predict", "predict", "relaxed", "confirm", "correct",
+                                     "insert", "insert"]))
         a = draw(st.integers(0, n_agents - 1))
         ctx = None if draw(st.integers(0, 3)) else draw(st.integers(0, mod - 1))
         ex = draw(st.integers(0, (1 << n_types) - 1)) if draw(st.integers(0, 2)) == 0 else 0
@@ -203,9 +204,10 @@ def run_scenario(data, warm, cfg, ops, useed) -> list[int]:
             if kind == "executed":
                 hooks.executed(a, t)
                 oracle.executed(a, t)
-            elif kind == "predict":
-                got = hooks.predict(a, ctx, row, ex)
-                assert got == oracle.predict(a, ctx, row, ex)
+            elif kind in ("predict", "relaxed"):
+                relax = kind == "relaxed"
+                got = hooks.predict(a, ctx, row, ex, relax)
+                assert got == oracle.predict(a, ctx, row, ex, relax)
                 out.append(got)
             else:
                 args = (a, ctx, row, t, wrong) if kind == "correct" else (a, ctx, row, t)
@@ -407,9 +409,9 @@ def test_the_oracle_policy_predicts_the_reference_plan() -> None:
     ps = oracle_kernel.alloc(pd, ki, kf, 2, 0)
     dr = draws([0.5])
     ctx = oracle_kernel.context(ps, 1)
-    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 1, ctx, 0, 0) == 2
-    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 1, ctx, 0, 0b100) == -1
-    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 0, ctx, 1, 0b110) == 0
+    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 1, ctx, 0, 0, 0) == 2
+    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 1, ctx, 0, 0b100, 0) == -1
+    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 0, ctx, 1, 0b110, 0) == 0
     oracle_kernel.executed(ps, pd, ki, 0, 1)
     oracle_kernel.confirm(ps, pd, ki, kf, 0, ctx, 0, 2)
     oracle_kernel.correct(ps, pd, ki, kf, 0, ctx, 0, 2, -1)

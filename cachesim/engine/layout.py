@@ -15,15 +15,20 @@ ACTIVE, BLOCKED, DONE = 0, 1, 2
 PLAN_END, IDLE_END, TIMER = 0, 1, 2
 """Step-event kinds."""
 
+WAIT_WORLD, WAIT_AGENT = 1, 2
+"""How an agent waits for a query (``Q.BLOCKING``; 0: it does not): the environment pauses
+meanwhile (with ``E.WORLD``), or runs on while the agent waits (its steps pass)."""
+
 END_DONE, END_INTERRUPTED, END_BUDGET = 0, 1, 2
 END_NAMES: tuple[str, ...] = ("completed", "interrupted", "budget")
 """How a plan of the plan log ended."""
 
-K_RIGHT, K_WRONG, K_MISS, K_PREFETCH, K_DRAFT_RIGHT, K_DRAFT_WRONG, K_FREE, K_WAIT = range(8)
+K_RIGHT, K_WRONG, K_MISS, K_PREFETCH, K_DRAFT_RIGHT, K_DRAFT_WRONG, K_FREE, K_WAIT, K_ANSWER = range(9)
 KIND_NAMES: tuple[str, ...] = ("hit_right", "hit_wrong", "miss", "prefetch", "draft_right", "draft_wrong", "no_call",
-                               "wait")
+                               "wait", "llm_answer")
 """Kinds of the decision log. ``wait`` is not a decision: the agent waits for the LLM before it
-can decide (speculation depth reached); the other kinds are decisions."""
+can decide (speculation depth reached); the other kinds are decisions. ``llm_answer``: the plan
+is an LLM answer that arrived earlier and was kept for this decision (neither a hit nor a miss)."""
 
 BIG = 1 << 62
 """Stands for an unbounded range end."""
@@ -40,6 +45,7 @@ class S(IntEnum):
     SEQ = 5
     N_ACTIVE = 6
     N_BLOCKED = 7
+    """Agents waiting with ``WAIT_WORLD``."""
     N_DONE = 8
     N_EV = 9
     N_PL = 10

@@ -10,7 +10,7 @@ are those late-bound hooks; here they are unbound.
 Clocks. Environment steps are integers; wall-clock time is integer microseconds. While the
 environment runs, step ``s`` begins at wall time ``anchor_t + (s - anchor_s) * sps``. It pauses
 (no step passes, wall time goes on) when every agent with work left waits on the LLM, or, with
-``world`` blocking, as soon as any agent waits. Agents act on step boundaries.
+``world`` blocking, as soon as any agent waits with ``WAIT_WORLD``. Agents act on step boundaries.
 
 Events. Step events ``(step, prio, seq, agent, kind, tag)`` (a plan or an idle period ends, a
 strategy timer) and wall events ``(time_us, seq, query)`` (an LLM answer arrives). The next event
@@ -27,7 +27,7 @@ import numpy as np
 from numba import types
 from numba.experimental import structref
 
-from cachesim.draws import S_DURATIONS, Draws, uniform
+from cachesim.draws import S_DURATIONS, S_STRATEGY, Draws, uniform
 from cachesim.engine.heap import pop, push
 from cachesim.engine.layout import (
     ACTIVE,
@@ -55,6 +55,7 @@ from cachesim.engine.layout import (
     PL_COLS,
     PLAN_END,
     TIMER,
+    WAIT_WORLD,
     A,
     C,
     E,
@@ -62,7 +63,7 @@ from cachesim.engine.layout import (
     Q,
     S,
 )
-from cachesim.episode_data import EP_BUDGET, EP_SPS, R
+from cachesim.episode_data import EP_BUDGET, EP_N_TYPES, EP_SPS, R
 
 S_alloc = S_begin = S_on_decision = S_on_answer = S_on_timer = S_on_plan_end = None
 P_alloc = P_context = P_executed = P_predict = P_confirm = P_correct = P_insert = P_size = P_error = None
@@ -228,7 +229,8 @@ def block(j, a, q):
         return
     j.A[a, A.STATUS] = BLOCKED
     j.S[S.N_ACTIVE] -= 1
-    j.S[S.N_BLOCKED] += 1
+    if j.Q[q, Q.BLOCKING] == WAIT_WORLD:
+        j.S[S.N_BLOCKED] += 1
     j.A[a, A.BLOCK_US] = j.S[S.NOW]
     j.A[a, A.BLOCK_Q] = q
     update_running(j)
@@ -236,9 +238,11 @@ def block(j, a, q):
 
 def query(j, a, row, blocking, model, tag, p0, p1, p2):
     """Issue an LLM query about reference decision ``row`` to ``model`` (MODEL_TARGET or
-    MODEL_DRAFT); its tokens and calls are charged now; ``blocking`` makes ``a`` wait for it.
-    With serial calls the query is served once the previous one has been answered. Returns
-    the query id (-1 on error)."""
+    MODEL_DRAFT); its tokens and calls are charged now. ``blocking``: 0, ``a`` goes on;
+    ``WAIT_WORLD``, ``a`` waits for it and, with ``E.WORLD``, the environment pauses meanwhile;
+    ``WAIT_AGENT``, ``a`` waits while the environment runs on (its steps pass). With serial
+    calls the query is served once the previous one has been answered. Returns the query id
+    (-1 on error)."""
     lat = D_sample(j.ds, j.dki, j.dkf, j.dr, j.ep, j.S[S.NOW], a, row, model)
     if lat < 0:
         fail(j, E_NEG_LAT, lat)
@@ -282,9 +286,10 @@ def query(j, a, row, blocking, model, tag, p0, p1, p2):
     return q
 
 
-def wait_for(j, a, q):
-    """Make agent ``a`` wait for query ``q``, already in flight (no new tokens)."""
-    j.Q[q, Q.BLOCKING] = 1
+def wait_for(j, a, q, how):
+    """Make agent ``a`` wait for query ``q``, already in flight (no new tokens); ``how`` is
+    ``WAIT_WORLD`` or ``WAIT_AGENT`` (see :func:`query`)."""
+    j.Q[q, Q.BLOCKING] = how
     block(j, a, q)
 
 
@@ -362,6 +367,24 @@ def log_decision(j, a, kind, predicted):
         j.S[S.N_EV] = i + 1
 
 
+def random_type(j, mask):
+    """A plan type drawn uniformly from the bit mask ``mask`` (the strategy's stream); -1 if
+    it is empty."""
+    n = 0
+    for t in range(j.ep.I[EP_N_TYPES]):
+        if (mask >> t) & 1:
+            n += 1
+    if n == 0:
+        return -1
+    k = np.int64(uniform(j.dr, S_STRATEGY) * n)
+    for t in range(j.ep.I[EP_N_TYPES]):
+        if (mask >> t) & 1:
+            if k == 0:
+                return t
+            k -= 1
+    return -1
+
+
 def count(j, a, counter):
     j.C[a, counter] += 1
 
@@ -379,7 +402,7 @@ def executed_since(j, a, pos, t):
 def finish_agent(j, a):
     if j.A[a, A.STATUS] == ACTIVE:
         j.S[S.N_ACTIVE] -= 1
-    elif j.A[a, A.STATUS] == BLOCKED:
+    elif j.A[a, A.STATUS] == BLOCKED and j.Q[j.A[a, A.BLOCK_Q], Q.BLOCKING] == WAIT_WORLD:
         j.S[S.N_BLOCKED] -= 1
     j.A[a, A.STATUS] = DONE
     j.S[S.N_DONE] += 1
@@ -448,7 +471,8 @@ def answer_arrives(j, q):
     if j.Q[q, Q.BLOCKING] and j.A[a, A.BLOCK_Q] == q:
         j.A[a, A.BLOCK_Q] = -1
         j.A[a, A.STATUS] = ACTIVE
-        j.S[S.N_BLOCKED] -= 1
+        if j.Q[q, Q.BLOCKING] == WAIT_WORLD:
+            j.S[S.N_BLOCKED] -= 1
         j.S[S.N_ACTIVE] += 1
         w = j.S[S.NOW] - j.A[a, A.BLOCK_US]
         j.C[a, C.WAIT_US] += w

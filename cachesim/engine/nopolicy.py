@@ -34,7 +34,7 @@ def executed(ps, pd, ki, a, t):
     pass
 
 
-def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude):
+def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
     return -1
 
 

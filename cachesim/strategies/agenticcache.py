@@ -1,36 +1,64 @@
 """``agenticcache``: the paper's design; a per-agent plan cache with a background updater.
 
-Decision: the policy predicts from the agent's context and the pending decision's state. A
-prediction is a hit and runs at once: right if it is the reference plan, else a wrong plan that
-runs for real (duration drawn from the trace's durations of its type). No prediction is a miss:
-the agent waits for a blocking LLM query (or for its background query already in flight about
-the same decision, ``reuse_inflight``) and inserts the answer, once.
+How the agent's loop runs around the cache is the **loop model** (``loop``; default: the one
+the trace names, ``docs/model.md``, Loop models): ``textbook`` is the paper's text, ``coela``,
+``combo`` and ``coherent`` the artifact's TDW-MAT, TDW-COOK/GAME and BEHAVIOR-1K agents
+(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for six knobs, each of
+which may be set on its own:
 
-Background updater: every ``query_period`` environment steps (default: ``period_factor`` times
-the episode's median plan duration) an agent that is acting and has no query in flight asks the
-LLM about its pending decision, without waiting. When the answer arrives:
+* ``fallback``: after a lookup finds nothing, ``unfiltered`` looks again ignoring the state
+  filters (CoELA's cache tries every transition from the last plan type); ``none`` does not.
+* ``miss``: what a decision the cache cannot answer does. ``block``: the agent waits for a
+  blocking LLM query (or for its background query in flight about the same decision,
+  ``reuse_inflight``), the environment pausing meanwhile under ``blocking="world"``, and runs
+  the answer, inserted once. ``random``: the agent runs a uniformly drawn executable plan type
+  at once (CoELA v13). ``wait``: the agent waits for its query in flight (or a new one) while
+  the environment runs on, its steps passing (COMBO, COHERENT); when every agent with work left
+  waits, the environment pauses until an answer arrives.
+* ``updater``: ``periodic``, every ``query_period`` steps (default: ``period_factor`` times the
+  episode's median plan duration) an acting agent without a query in flight asks about its
+  pending decision; ``back_to_back``, an agent keeps one query in flight whenever it is not
+  suppressed: a new one goes out at each decision and as soon as an answer has been handled.
+* ``stale``: a background answer about a decision the agent has left, not executed since the
+  query: ``drop`` it, or ``run`` it if its plan type is executable at the agent's current
+  decision (the artifact's agents test only that; it may then be a wrong plan).
+* ``apply``: an answer to be run ``replace``-s the running plan at once (CoELA), or is kept for
+  the agent's ``next`` decision, where it runs if still executable (COMBO, COHERENT: actions
+  are atomic).
+* ``requery`` (``back_to_back``): ``after_plan``, a confirmation or a correction suppresses
+  queries until the agent's next decision (CoELA's ``turn_on_llm``); ``alternate``, no query on
+  a decision whose plan came from an answer (COMBO); ``always``, none is suppressed (COHERENT).
+
+Decision: a kept answer (``apply="next"``) runs first, if still executable. Otherwise the policy
+predicts from the agent's context and the pending decision's state. A prediction is a hit and
+runs at once: right if it serves the pending decision, else a wrong plan that runs for real
+(duration drawn from the trace's durations of its type). No prediction is a miss (above).
+
+When a background answer arrives:
 
 * confirmation: the answer is among the plans the agent executed since the query was issued;
   the policy raises the entry's ``C`` and the type's ``N_conf``;
 * correction: otherwise; the policy adds or raises the answer's entry and widens its ranges,
-  and lowers the entry of the plan that was running at the query; if the agent is still on that
-  decision with a wrong plan, the plan is replaced by the answer (``replacement``);
-* a background answer a miss waited for is that miss's answer: inserted once, neither a
-  confirmation nor a correction.
+  and lowers the entry of the plan that was running at the query. The answer runs (``apply``)
+  if the agent is still on the queried decision and not running it (textbook: only in place of
+  a wrong plan), or, with ``stale="run"``, if it is executable at the agent's current decision;
+* an answer a waiting miss receives about its own decision is that miss's answer: inserted
+  once, neither a confirmation nor a correction.
 
 Re-decisions. A wrong plan changes nothing in the model (the task state stays the pending
 decision's reference state), so the decision after it sees the same inputs that produced it.
 By default the context stays the agent's last reference plans (``context="reference"``: a wrong
 plan, like a failed one, is not part of the plan history; ``"executed"`` appends it as the
 paper's TDW-MAT agent does) and a plan type that already ran wrong for the pending decision is
-not predicted again for it (``retry_wrong=False``). With every candidate used up, a miss.
+not predicted (or drawn by a random miss) again for it (``retry_wrong=False``). With every
+candidate used up, a miss.
 
-Suppression: after a confirmation of the running plan no further query is sent until that plan
-ends (``confirm_suppression``); after a correction about a decision none is sent until that
-decision is done (``correction_suppression``).
+Suppression (``periodic``): after a confirmation of the running plan no further query is sent
+until that plan ends (``confirm_suppression``); after a correction about a decision none is
+sent until that decision is done (``correction_suppression``).
 
 Ablations: ``updates=False`` freezes the cache (no insert, confirmation or correction);
-``replacement=False`` never replaces a running plan; with both off no background query is sent
+``replacement=False`` never runs a background answer; with both off no background query is sent
 (the paper's static cache).
 """
 
@@ -42,7 +70,20 @@ from typing import ClassVar
 
 import numpy as np
 
-from cachesim.engine.layout import ACTIVE, K_MISS, K_RIGHT, K_WRONG, MODEL_TARGET, A, C, E, Q
+from cachesim.engine.layout import (
+    ACTIVE,
+    K_ANSWER,
+    K_MISS,
+    K_RIGHT,
+    K_WRONG,
+    MODEL_TARGET,
+    WAIT_AGENT,
+    WAIT_WORLD,
+    A,
+    C,
+    E,
+    Q,
+)
 from cachesim.engine.loop import (
     P_confirm,
     P_context,
@@ -56,6 +97,7 @@ from cachesim.engine.loop import (
     interrupt,
     log_decision,
     query,
+    random_type,
     run_served,
     run_wrong,
     serves,
@@ -63,21 +105,49 @@ from cachesim.engine.loop import (
     timer,
     wait_for,
 )
-from cachesim.episode_data import EP_MEDIAN_DUR
+from cachesim.episode_data import EP_LOOP, EP_MEDIAN_DUR, R
 from cachesim.errors import ConfigError
 from cachesim.strategies.base import STRATEGIES
+from cachesim.trace.schema import LOOP_MODELS
 
 MISS_Q, BACKGROUND = 1, 2
 CONTEXTS = ("reference", "executed")
+LOOPS = ("trace",) + LOOP_MODELS
+FALLBACKS = ("none", "unfiltered")
+MISSES = ("block", "random", "wait")
+UPDATERS = ("periodic", "back_to_back")
+STALES = ("drop", "run")
+APPLIES = ("replace", "next")
+REQUERIES = ("after_plan", "alternate", "always")
+MISS_BLOCK, MISS_RANDOM, MISS_WAIT = range(3)
+UPD_PERIODIC, UPD_BACK_TO_BACK = range(2)
+STALE_DROP, STALE_RUN = range(2)
+APPLY_REPLACE, APPLY_NEXT = range(2)
+REQ_AFTER_PLAN, REQ_ALTERNATE, REQ_ALWAYS = range(3)
+LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery")
+LOOP_DEFAULTS: dict[str, tuple[str, ...]] = {
+    "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan"),
+    "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan"),
+    "combo": ("none", "wait", "back_to_back", "run", "next", "alternate"),
+    "coherent": ("none", "wait", "back_to_back", "run", "next", "always"),
+}
+"""Each loop model's values of :data:`LOOP_KNOBS` (``docs/model.md``, Loop models)."""
+_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES)
+N_M = len(LOOP_KNOBS)
 (K_UPDATES, K_REPLACEMENT, K_PERIOD, K_CONFIRM_SUPP, K_CORRECT_SUPP, K_REUSE, K_EXECUTED_CTX,
- K_EXCLUDE) = range(8)
+ K_EXCLUDE, K_MODES) = range(9)
+"""``ski[K_MODES + i]``: the value of ``LOOP_KNOBS[i]`` (-1: the episode's loop model's), then
+``ski[K_MODES + N_M + N_M * m + i]``: loop model ``m``'s."""
+M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY = range(6)
 F_PERIOD_FACTOR = 0
 
 CacheData = namedtuple("CacheData", ["unused"])
-CacheState = namedtuple("CacheState", ["s"])
-"""Per agent ``s[a, ...]``: the columns below."""
+CacheState = namedtuple("CacheState", ["s", "m"])
+"""Per agent ``s[a, ...]``: the columns below; ``m[M_*]``: the job's resolved loop knobs."""
 (X_CTX_USED, X_INFLIGHT, X_CONFIRMED, X_CORRECTED_ROW, X_MISS_CTX, X_FORCED, X_TRIED_ROW, X_TRIED, X_PERIOD,
- N_X) = range(10)
+ X_KEPT, X_SUPPRESS, N_X) = range(12)
+"""``X_FORCED``: a plan to run when the agent's undo ends; ``X_KEPT``: an answer kept for the next
+decision (``apply="next"``); ``X_SUPPRESS``: no back-to-back query until the next decision."""
 
 
 @STRATEGIES.register("agenticcache")
@@ -96,6 +166,13 @@ class AgenticCacheStrategyConfig:
     reuse_inflight: bool = True
     context: str = "reference"
     retry_wrong: bool = False
+    loop: str = "trace"
+    fallback: str = "loop"
+    miss: str = "loop"
+    updater: str = "loop"
+    stale: str = "loop"
+    apply: str = "loop"
+    requery: str = "loop"
 
     def __post_init__(self) -> None:
         if self.context not in CONTEXTS:
@@ -104,6 +181,12 @@ class AgenticCacheStrategyConfig:
             raise ConfigError(f"agenticcache strategy: query_period must be >= 1 step or None; got {self.query_period!r}")
         if not self.period_factor > 0:
             raise ConfigError(f"agenticcache strategy: period_factor must be > 0; got {self.period_factor!r}")
+        if self.loop not in LOOPS:
+            raise ConfigError(f"agenticcache strategy: loop must be one of {LOOPS}; got {self.loop!r}")
+        for name, choices in zip(LOOP_KNOBS, _CHOICES, strict=True):
+            v = getattr(self, name)
+            if v != "loop" and v not in choices:
+                raise ConfigError(f"agenticcache strategy: {name} must be 'loop' or one of {choices}; got {v!r}")
 
 
 def prepare(data, cfg):
@@ -111,9 +194,16 @@ def prepare(data, cfg):
 
 
 def pack(cfg: AgenticCacheStrategyConfig) -> tuple[np.ndarray, np.ndarray]:
+    own = []
+    for name, choices in zip(LOOP_KNOBS, _CHOICES, strict=True):
+        v = getattr(cfg, name)
+        if v == "loop" and cfg.loop != "trace":
+            v = LOOP_DEFAULTS[cfg.loop][LOOP_KNOBS.index(name)]
+        own.append(-1 if v == "loop" else choices.index(v))
+    table = [choices.index(LOOP_DEFAULTS[m][i]) for m in LOOP_MODELS for i, choices in enumerate(_CHOICES)]
     ki = np.array([cfg.updates, cfg.replacement, -1 if cfg.query_period is None else cfg.query_period,
                    cfg.confirm_suppression, cfg.correction_suppression, cfg.reuse_inflight,
-                   cfg.context == "executed", not cfg.retry_wrong], dtype=np.int64)
+                   cfg.context == "executed", not cfg.retry_wrong, *own, *table], dtype=np.int64)
     return ki, np.array([cfg.period_factor], dtype=np.float64)
 
 
@@ -124,7 +214,8 @@ def alloc(sd, ski, skf, n_agents):
         s[a, X_CORRECTED_ROW] = -1
         s[a, X_FORCED] = -1
         s[a, X_TRIED_ROW] = -1
-    return CacheState(s)
+        s[a, X_KEPT] = -1
+    return CacheState(s, np.zeros(N_M, dtype=np.int64))
 
 
 def _period(j):
@@ -137,13 +228,25 @@ def _period(j):
     return 1
 
 
+def _updating(j):
+    return j.ski[K_UPDATES] or j.ski[K_REPLACEMENT]
+
+
 def begin(j):
-    if not (j.ski[K_UPDATES] or j.ski[K_REPLACEMENT]):
+    m = j.ss.m
+    for i in range(N_M):
+        v = j.ski[K_MODES + i]
+        m[i] = v if v >= 0 else j.ski[K_MODES + N_M + N_M * j.ep.I[EP_LOOP] + i]
+    if not _updating(j) or m[M_UPDATER] != UPD_PERIODIC:
         return
     p = _period(j)
     for a in range(j.A.shape[0]):
         j.ss.s[a, X_PERIOD] = p
         timer(j, a, p, 0)
+
+
+def _executable(j, r, t):
+    return (j.ep.R[r, R.AVAIL] >> t) & 1
 
 
 def _run(j, a, ctx, t):
@@ -164,27 +267,75 @@ def _run(j, a, ctx, t):
     run_wrong(j, a, t, -1)
 
 
+def _background(j, a):
+    """Send agent ``a``'s background query about its pending decision."""
+    running = j.A[a, A.PTYPE]
+    ctx = j.ss.s[a, X_CTX_USED] if running != -1 else P_context(j.ps, a)
+    n = j.A[a, A.N_EXEC]
+    pos = n - 1 if running != -1 else n
+    j.ss.s[a, X_INFLIGHT] = query(j, a, j.A[a, A.PENDING], 0, MODEL_TARGET, BACKGROUND, ctx, running, pos)
+
+
+def _back_to_back(j, a):
+    """With the ``back_to_back`` updater: a new query if ``a`` has none in flight and is not
+    suppressed."""
+    if (j.ss.m[M_UPDATER] == UPD_BACK_TO_BACK and _updating(j) and j.ss.s[a, X_INFLIGHT] == -1
+            and not j.ss.s[a, X_SUPPRESS] and j.A[a, A.STATUS] == ACTIVE
+            and j.A[a, A.PENDING] < j.A[a, A.ROW_END]):
+        _background(j, a)
+
+
 def on_decision(j, a):
-    if j.ss.s[a, X_FORCED] != -1:
-        t = j.ss.s[a, X_FORCED]
-        j.ss.s[a, X_FORCED] = -1
+    ss = j.ss
+    if ss.s[a, X_FORCED] != -1:
+        t = ss.s[a, X_FORCED]
+        ss.s[a, X_FORCED] = -1
         _run(j, a, P_context(j.ps, a), t)
         return
     r = j.A[a, A.PENDING]
     ctx = P_context(j.ps, a)
-    ex = j.ss.s[a, X_TRIED] if (j.ski[K_EXCLUDE] and j.ss.s[a, X_TRIED_ROW] == r) else 0
-    t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex)
+    kept = ss.s[a, X_KEPT]
+    if kept != -1:
+        ss.s[a, X_KEPT] = -1
+        if _executable(j, r, kept):
+            log_decision(j, a, K_ANSWER, kept)
+            _run(j, a, ctx, kept)
+            if ss.m[M_REQUERY] != REQ_ALTERNATE:
+                ss.s[a, X_SUPPRESS] = 0
+                _back_to_back(j, a)
+            return
+    ss.s[a, X_SUPPRESS] = 0
+    ex = ss.s[a, X_TRIED] if (j.ski[K_EXCLUDE] and ss.s[a, X_TRIED_ROW] == r) else 0
+    t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, 0)
+    if t == -1 and ss.m[M_FALLBACK]:
+        t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, 1)
     if t != -1:
         log_decision(j, a, K_RIGHT if serves(j, a, t) >= 0 else K_WRONG, t)
         _run(j, a, ctx, t)
+        _back_to_back(j, a)
+        return
+    miss = ss.m[M_MISS]
+    if miss == MISS_RANDOM:
+        t = random_type(j, j.ep.R[r, R.AVAIL] & ~ex)
+        if t == -1:
+            t = random_type(j, j.ep.R[r, R.AVAIL])
+        log_decision(j, a, K_MISS, t)
+        _run(j, a, ctx, t)
+        _back_to_back(j, a)
         return
     log_decision(j, a, K_MISS, -1)
-    j.ss.s[a, X_MISS_CTX] = ctx
-    q = j.ss.s[a, X_INFLIGHT]
+    ss.s[a, X_MISS_CTX] = ctx
+    q = ss.s[a, X_INFLIGHT]
+    if miss == MISS_WAIT:
+        if q != -1:
+            wait_for(j, a, q, WAIT_AGENT)
+        else:
+            ss.s[a, X_INFLIGHT] = query(j, a, r, WAIT_AGENT, MODEL_TARGET, BACKGROUND, ctx, -1, j.A[a, A.N_EXEC])
+        return
     if j.ski[K_REUSE] and q != -1 and j.Q[q, Q.ROW] == r:
-        wait_for(j, a, q)
+        wait_for(j, a, q, WAIT_WORLD)
     else:
-        query(j, a, r, 1, MODEL_TARGET, MISS_Q, 0, 0, 0)
+        query(j, a, r, WAIT_WORLD, MODEL_TARGET, MISS_Q, 0, 0, 0)
 
 
 def on_timer(j, a, tag):
@@ -197,49 +348,80 @@ def on_timer(j, a, tag):
         return
     if j.ski[K_CORRECT_SUPP] and j.ss.s[a, X_CORRECTED_ROW] == r:
         return
-    ctx = j.ss.s[a, X_CTX_USED] if running != -1 else P_context(j.ps, a)
-    n = j.A[a, A.N_EXEC]
-    pos = n - 1 if running != -1 else n
-    j.ss.s[a, X_INFLIGHT] = query(j, a, r, 0, MODEL_TARGET, BACKGROUND, ctx, running, pos)
+    _background(j, a)
+
+
+def _answer_runs(j, a, row, ans):
+    """Whether a correction's answer ``ans`` about ``row`` is to run for agent ``a`` now."""
+    if not j.ski[K_REPLACEMENT]:
+        return False
+    r = j.A[a, A.PENDING]
+    if j.ss.m[M_STALE] == STALE_DROP:
+        return r == row and j.A[a, A.PTYPE] != -1 and not j.A[a, A.PRIGHT]
+    return j.A[a, A.PTYPE] != ans and (r == row or _executable(j, r, ans))
+
+
+def _apply(j, a, ans):
+    """Run the answer ``ans`` in place of the running plan, or keep it for the next decision."""
+    if j.ss.m[M_APPLY] == APPLY_NEXT or j.A[a, A.PTYPE] == -1:
+        j.ss.s[a, X_KEPT] = ans
+        return
+    interrupt(j, a)
+    count(j, a, C.REPLACEMENTS)
+    u = j.eki[E.UNDO]
+    if u:
+        j.ss.s[a, X_FORCED] = ans
+        idle(j, a, u, True)
+    else:
+        _run(j, a, P_context(j.ps, a), ans)
 
 
 def on_answer(j, q):
+    ss = j.ss
     a = j.Q[q, Q.AGENT]
     row = j.Q[q, Q.ROW]
     ans = j.Q[q, Q.ANSWER]
     updates = j.ski[K_UPDATES]
-    if j.Q[q, Q.TAG] == MISS_Q or j.Q[q, Q.BLOCKING]:
-        if j.Q[q, Q.TAG] == BACKGROUND:
-            j.ss.s[a, X_INFLIGHT] = -1
+    waited = j.Q[q, Q.BLOCKING] != 0
+    if j.Q[q, Q.TAG] == BACKGROUND:
+        ss.s[a, X_INFLIGHT] = -1
+    if j.Q[q, Q.TAG] == MISS_Q or (waited and row == j.A[a, A.PENDING]):
         if updates:
-            P_insert(j.ps, j.pd, j.pki, j.pkf, a, j.ss.s[a, X_MISS_CTX], row, ans)
+            P_insert(j.ps, j.pd, j.pki, j.pkf, a, ss.s[a, X_MISS_CTX], row, ans)
         _run(j, a, P_context(j.ps, a), ans)
+        if ss.m[M_REQUERY] == REQ_ALWAYS:
+            _back_to_back(j, a)
         return
-    j.ss.s[a, X_INFLIGHT] = -1
     ctx = j.Q[q, Q.P0]
     running = j.Q[q, Q.P1]
+    req = ss.m[M_REQUERY]
     if executed_since(j, a, j.Q[q, Q.P2], ans):
         if updates:
             P_confirm(j.ps, j.pd, j.pki, j.pkf, a, ctx, row, ans)
         if j.A[a, A.PENDING] == row and j.A[a, A.PTYPE] == ans:
-            j.ss.s[a, X_CONFIRMED] = 1
+            ss.s[a, X_CONFIRMED] = 1
         count(j, a, C.CONFIRMATIONS)
+        if req == REQ_AFTER_PLAN:
+            ss.s[a, X_SUPPRESS] = 1
+    else:
+        if updates:
+            P_correct(j.ps, j.pd, j.pki, j.pkf, a, ctx, row, ans, running)
+        count(j, a, C.CORRECTIONS)
+        if j.A[a, A.PENDING] == row:
+            ss.s[a, X_CORRECTED_ROW] = row
+        if req == REQ_AFTER_PLAN:
+            ss.s[a, X_SUPPRESS] = 1
+        if not waited and _answer_runs(j, a, row, ans):
+            if req == REQ_ALTERNATE:
+                ss.s[a, X_SUPPRESS] = 1
+            _apply(j, a, ans)
+    if waited and j.A[a, A.STATUS] == ACTIVE and j.A[a, A.PTYPE] == -1:
+        r = j.A[a, A.PENDING]
+        if ss.m[M_STALE] == STALE_RUN and _executable(j, r, ans) and not executed_since(j, a, j.Q[q, Q.P2], ans):
+            ss.s[a, X_KEPT] = ans
+        on_decision(j, a)
         return
-    if updates:
-        P_correct(j.ps, j.pd, j.pki, j.pkf, a, ctx, row, ans, running)
-    count(j, a, C.CORRECTIONS)
-    if j.A[a, A.PENDING] != row:
-        return
-    j.ss.s[a, X_CORRECTED_ROW] = row
-    if j.ski[K_REPLACEMENT] and j.A[a, A.PTYPE] != -1 and not j.A[a, A.PRIGHT]:
-        interrupt(j, a)
-        count(j, a, C.REPLACEMENTS)
-        u = j.eki[E.UNDO]
-        if u:
-            j.ss.s[a, X_FORCED] = ans
-            idle(j, a, u, True)
-        else:
-            _run(j, a, P_context(j.ps, a), ans)
+    _back_to_back(j, a)
 
 
 def on_plan_end(j, a, right):

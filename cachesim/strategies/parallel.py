@@ -18,7 +18,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from cachesim.engine.layout import K_MISS, K_PREFETCH, MODEL_TARGET, A, C, Q, S
+from cachesim.engine.layout import K_MISS, K_PREFETCH, MODEL_TARGET, WAIT_WORLD, A, C, Q, S
 from cachesim.engine.loop import count, log_decision, query, run_reference, wait_for
 from cachesim.errors import ConfigError
 from cachesim.prefill import STEP_FIELD
@@ -93,7 +93,7 @@ def on_decision(j, a):
                 _start(j, a)
             else:
                 count(j, a, C.PREFETCH_LATE)
-                wait_for(j, a, q)
+                wait_for(j, a, q, WAIT_WORLD)
             return
         count(j, a, C.PREFETCH_STALE)
     log_decision(j, a, K_MISS, -1)

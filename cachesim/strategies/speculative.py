@@ -30,6 +30,7 @@ from cachesim.engine.layout import (
     K_WAIT,
     MODEL_DRAFT,
     MODEL_TARGET,
+    WAIT_WORLD,
     A,
     C,
     Q,
@@ -40,13 +41,14 @@ from cachesim.engine.loop import (
     interrupt,
     log_decision,
     query,
+    random_type,
     run_reference,
     run_served,
     run_wrong,
     serves,
     wait_for,
 )
-from cachesim.episode_data import EP_ALL_MASK, EP_N_TYPES, R
+from cachesim.episode_data import EP_ALL_MASK, R
 from cachesim.errors import ConfigError
 from cachesim.strategies.base import STRATEGIES
 
@@ -109,19 +111,8 @@ def _draft_choice(j, r):
     mask = j.ep.R[r, R.AVAIL] & ~bit
     if mask == 0:
         mask = j.ep.I[EP_ALL_MASK] & ~bit
-    if mask == 0:
-        return ref
-    n = 0
-    for t in range(j.ep.I[EP_N_TYPES]):
-        if (mask >> t) & 1:
-            n += 1
-    k = np.int64(uniform(j.dr, S_STRATEGY) * n)
-    for t in range(j.ep.I[EP_N_TYPES]):
-        if (mask >> t) & 1:
-            if k == 0:
-                return t
-            k -= 1
-    return ref
+    t = random_type(j, mask)
+    return ref if t == -1 else t
 
 
 def on_decision(j, a):
@@ -135,7 +126,7 @@ def on_decision(j, a):
         q = ss.out[a, 0]
         log_decision(j, a, K_WAIT, -1)
         ss.cap_wait[a] = q
-        wait_for(j, a, q)
+        wait_for(j, a, q, WAIT_WORLD)
         return
     t = _draft_choice(j, r)
     log_decision(j, a, K_DRAFT_RIGHT if serves(j, a, t) >= 0 else K_DRAFT_WRONG, t)

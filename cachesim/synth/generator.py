@@ -334,6 +334,7 @@ def simulate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: 
         subgoals_done=int(episode.subgoals_done),
         subgoals_total=profile.subgoals_total,
         success_rule=profile.success_rule,
+        loop_model=profile.prompt_family or None,
         provenance={
             "generator": GENERATOR_NAME, "generator_version": GENERATOR_VERSION, "seed": int(seed),
             "episode_index": int(episode_index), "split": split, "profile": profile.name,

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from cachesim.trace.schema import FORMAT_VERSION
+from cachesim.trace.schema import FORMAT_VERSION, LOOP_MODELS
 
 OUTCOMES: tuple[str, ...] = ("completed", "canceled", "failed")
 """How a plan can end. ``canceled``: replaced or interrupted (for example by an environment
@@ -25,6 +25,8 @@ event); ``failed``: the environment refused or the plan did not reach its goal."
 FIELD_TYPES: tuple[str, ...] = ("int", "bool")
 
 SUCCESS_RULES: tuple[str, ...] = ("all", "fraction")
+BENCHMARK_LOOPS: dict[str, str] = {"tdw-mat": "coela", "tdw-cook": "combo", "tdw-game": "combo", "behavior-1k": "coherent"}
+"""The loop model of a trace that names none, by benchmark (:attr:`EpisodeInfo.loop`)."""
 """How an episode's success is scored: ``all``: success means every sub-goal finished (TDW-COOK,
 TDW-GAME, BEHAVIOR-1K); ``fraction``: the score is the fraction of sub-goals finished (TDW-MAT)."""
 
@@ -104,10 +106,22 @@ class EpisodeInfo:
     wall_clock_us: int | None = None
     """(1.1) The episode's wall clock under the synchronous serial loop (see
     :func:`sync_wall_clock_us`); None when the trace does not say."""
+    loop_model: str | None = None
+    """(1.2) The planning loop the recorded agents run (:data:`~cachesim.trace.schema.LOOP_MODELS`);
+    None: the trace does not say (:attr:`loop` derives it from the benchmark)."""
 
     def __post_init__(self) -> None:
         if self.success_rule not in SUCCESS_RULES:
             raise ValueError(f"success_rule must be one of {SUCCESS_RULES}; got {self.success_rule!r}")
+        if self.loop_model is not None and self.loop_model not in LOOP_MODELS:
+            raise ValueError(f"loop_model must be one of {LOOP_MODELS}; got {self.loop_model!r}")
+
+    @property
+    def loop(self) -> str:
+        """The episode's loop model: the trace's ``loop_model``, else the one its benchmark's agent
+        framework runs (``tdw-mat``: coela, ``tdw-cook``/``tdw-game``: combo, ``behavior-1k``:
+        coherent), else ``textbook``."""
+        return self.loop_model or BENCHMARK_LOOPS.get(self.benchmark, "textbook")
 
     @property
     def score(self) -> float:
@@ -146,7 +160,8 @@ class EpisodeInfo:
             "success_rule": self.success_rule,
             "provenance": self.provenance,
             "totals": self.totals,
-        } | {k: v for k, v in (("end_step", self.end_step), ("wall_clock_us", self.wall_clock_us)) if v is not None}
+        } | {k: v for k, v in (("end_step", self.end_step), ("wall_clock_us", self.wall_clock_us),
+                               ("loop_model", self.loop_model)) if v is not None}
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> EpisodeInfo:
@@ -172,6 +187,7 @@ class EpisodeInfo:
             totals={k: int(v) for k, v in d.get("totals", {}).items()},
             end_step=int(d["end_step"]) if d.get("end_step") is not None else None,
             wall_clock_us=int(d["wall_clock_us"]) if d.get("wall_clock_us") is not None else None,
+            loop_model=d.get("loop_model"),
         )
 
 

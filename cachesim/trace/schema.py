@@ -1,4 +1,4 @@
-"""Trace format v1 (1.1): channel topics, schema names and the JSON Schema of every record.
+"""Trace format v1 (1.2): channel topics, schema names and the JSON Schema of every record.
 
 One MCAP file holds one episode. Messages are JSON (``message_encoding: json``) described by
 JSON Schemas (``schema encoding: jsonschema``), so any MCAP tool can open and decode them.
@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-FORMAT_VERSION = "1.1"
+FORMAT_VERSION = "1.2"
 FORMAT_MAJOR = 1
 PROFILE = "cachesim"
 
@@ -28,6 +28,11 @@ EVENT_SCHEMA_NAME = "cachesim.EnvEvent"
 EPISODE_SCHEMA_NAME = "cachesim.Episode"
 
 _ID = "https://cachesim.dev/schemas/v1/"
+
+LOOP_MODELS: tuple[str, ...] = ("textbook", "coela", "combo", "coherent")
+"""How the recorded agents run their planning loop (format 1.2, the episode's ``loop_model``):
+the paper's textbook loop, or one of the artifact's three agent frameworks (CoELA on TDW-MAT,
+COMBO on TDW-COOK and TDW-GAME, COHERENT on BEHAVIOR-1K; ``docs/model.md``, Loop models)."""
 
 CALL_PURPOSES: tuple[str, ...] = ("plan", "message", "oracle")
 """What an LLM call was for (format 1.1; a call without the field is a ``plan`` call)."""
@@ -105,6 +110,10 @@ EPISODE_SCHEMA: dict[str, Any] = {
             "additionalProperties": {"type": "integer", "minimum": 0},
         },
         "end_step": {**_STEP, "description": "(1.1) environment step at which the episode ended"},
+        "loop_model": {
+            "enum": list(LOOP_MODELS),
+            "description": "(1.2) the planning loop the recorded agents run (default: by benchmark)",
+        },
         "wall_clock_us": {
             **_COUNT,
             "description": "(1.1) the episode's wall clock under the synchronous serial loop, in integer "

@@ -38,6 +38,8 @@ _FIELDS_1_1: dict[str, tuple[str, ...]] = {
     "episode": ("end_step", "wall_clock_us"), "decision": ("productive",), "llm_call": ("purpose",), "event": (),
 }
 """The optional fields format 1.1 added, by record kind."""
+_FIELDS_1_2: dict[str, tuple[str, ...]] = {"episode": ("loop_model",), "decision": (), "llm_call": (), "event": ()}
+"""The optional fields format 1.2 added, by record kind."""
 
 
 @dataclass(frozen=True)
@@ -144,11 +146,12 @@ class _Checker:
         self.check_clock(rec_name, messages)
 
     def check_version_fields(self, where: str, kind: str, obj: dict[str, Any]) -> None:
-        if self.minor >= 1:
-            return
-        for name in _FIELDS_1_1[kind]:
-            if name in obj:
-                self.add(where, f"field {name!r} is format 1.1; the file says {self.ep['format_version']}")
+        for minor, fields in ((1, _FIELDS_1_1), (2, _FIELDS_1_2)):
+            if self.minor >= minor:
+                continue
+            for name in fields[kind]:
+                if name in obj:
+                    self.add(where, f"field {name!r} is format 1.{minor}; the file says {self.ep['format_version']}")
 
     def check_clock(self, where: str, messages: dict[str, dict[str, list[tuple[int, dict[str, Any]]]]]) -> None:
         end, wall = self.ep.get("end_step"), self.ep.get("wall_clock_us")
