@@ -34,7 +34,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -45,9 +45,11 @@ from analysis.runs import Bundle
 from cachesim.errors import CachesimError, ConfigError
 from cachesim.llm_models import get_model
 from cachesim.strategies import strategy_config
+from cachesim.strategies.agenticcache import LOOP_DEFAULTS, LOOP_KNOBS
 from cachesim.synth import calibration as K
 from cachesim.synth.generator import GENERATOR_NAME, GENERATOR_VERSION
 from cachesim.trace import Episode
+from cachesim.trace.episode import BENCHMARK_LOOPS
 
 REPO = Path(__file__).resolve().parent.parent
 PAPER_CORPUS = REPO / ".cache" / "traces-paper"
@@ -55,7 +57,12 @@ PAPER_CORPUS = REPO / ".cache" / "traces-paper"
 BUNDLED_CORPUS = REPO / "traces"
 DEFAULT_OUT = REPO / "docs" / "fidelity.md"
 
-STRATEGIES: tuple[str, ...] = ("sync", "parallel", "speculative", "agenticcache")
+TEXTBOOK = "agenticcache:loop=textbook"
+"""AgenticCache under the paper's textbook loop (a miss blocks, a periodic updater), beside the
+default: the loop the trace's agents run (``docs/model.md``, Loop models)."""
+STRATEGIES: tuple[str, ...] = ("sync", "parallel", "speculative", "agenticcache", TEXTBOOK)
+ENV_FACTORS: tuple[float, ...] = (1.0, 2.0, 4.0)
+"""Section 4: the environment time per step, as multiples of the traces' assumption."""
 DELAYS: tuple[str, ...] = ("recorded", "lognormal")
 
 PAPER_HEADLINE: dict[str, float] = {"latency": -0.65, "tokens": -0.50, "success": 0.22}
@@ -105,6 +112,7 @@ class Fidelity:
     headline: pl.DataFrame
     facts: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
+    sensitivity: pl.DataFrame = field(default_factory=pl.DataFrame)
 
 
 # -- computing -------------------------------------------------------------------------------------
@@ -116,6 +124,8 @@ def _per_episode(r: cachesim.Result) -> dict[str, float]:
         "latency_s": t["latency_s"] / n, "tokens": (t["input_tokens"] + t["output_tokens"]) / n,
         "success": t["success_rate"], "cost_usd": t["cost_usd"] / n, "hit_rate": t["hit_rate"],
         "llm_calls": t["llm_calls"] / n, "decisions": t["decisions"] / n, "skipped": t.get("skipped", 0) / n,
+        "at_budget": float(r.episodes["budget_exhausted"].mean()), "wait_s": t["wait_s"] / n,
+        "wasted_steps": t["wasted_steps"] / n, "misses": t["misses"] / n,
     }
 
 
@@ -152,7 +162,7 @@ def _trace_facts(eps: Sequence[Episode]) -> dict[str, Any]:
 
 def compute_fidelity(corpus: str | os.PathLike[str], *, seed: int = 0, benchmarks: Sequence[str] | None = None,
                      models: Sequence[str] | None = None, strategies: Sequence[str] = STRATEGIES,
-                     delays: Sequence[str] = DELAYS, label: str | None = None) -> Fidelity:
+                     delays: Sequence[str] = DELAYS, label: str | None = None, env_factors: bool = True) -> Fidelity:
     """Replay every benchmark x model folder of ``corpus`` (those with a measured baseline) with
     every strategy and delay model, and set the results beside the measured baselines."""
     t0 = time.perf_counter()
@@ -183,7 +193,7 @@ def compute_fidelity(corpus: str | os.PathLike[str], *, seed: int = 0, benchmark
         for delay in delays:
             for s in strategies:
                 results[(delay, s)] = cachesim.replay(eps, strategy=s, delay=delay, seed=seed,
-                                                      prefill=warm if s == "agenticcache" else None,
+                                                      prefill=warm if s.startswith("agenticcache") else None,
                                                       record_events=False)
         sync_rec = results.get(("recorded", "sync")) or cachesim.replay(eps, strategy="sync", delay="recorded",
                                                                         seed=seed, record_events=False)
@@ -235,21 +245,74 @@ def compute_fidelity(corpus: str | os.PathLike[str], *, seed: int = 0, benchmark
     facts["generator"] = sorted(facts["generator"])
     facts["stale"] = sorted(g for g in facts["generator"] if g.startswith(GENERATOR_NAME + " ")
                             and not g.startswith(f"{GENERATOR_NAME} {GENERATOR_VERSION},"))
-    return Fidelity(root, label or str(root), seed, cal, st, headline_frame(st), facts,
-                    seconds=time.perf_counter() - t0)
+    hl = pl.concat([headline_frame(st, s) for s in ("agenticcache", TEXTBOOK) if s in strategies])
+    sens = env_sensitivity(bundle, sets, seed=seed) if env_factors else pl.DataFrame()
+    return Fidelity(root, label or str(root), seed, cal, st, hl, facts,
+                    seconds=time.perf_counter() - t0, sensitivity=sens)
+
+
+def with_env_time(ep: Episode, factor: float) -> Episode | None:
+    """The episode with ``factor`` times its environment time per step and its LLM latencies
+    scaled so that its synchronous wall clock stays what it was (None when the environment alone
+    would exceed it): the same measured baseline, a different split between the two."""
+    info = ep.info
+    end = K.end_step(ep)
+    lat = ep.llm_calls["latency_s"]
+    llm = float(lat.sum())
+    env = end * info.seconds_per_step
+    k = (llm + env - factor * env) / llm if llm > 0 else 0.0
+    if k <= 0:
+        return None
+    calls = ep.llm_calls.with_columns(pl.col("latency_s") * k)
+    sps = info.seconds_per_step * factor
+    wall = end * round(sps * 1e6) + sum(round(x * 1e6) for x in calls["latency_s"].to_list())
+    return replace(ep, info=replace(info, seconds_per_step=sps, wall_clock_us=wall), llm_calls=calls)
+
+
+def env_sensitivity(bundle: Bundle, sets: Sequence[Any], *, seed: int = 0, model: str = "gpt-5",
+                    factors: Sequence[float] = ENV_FACTORS) -> pl.DataFrame:
+    """AgenticCache against sync per benchmark (``model``'s folder), with the environment time
+    per step multiplied by each factor and the LLM latencies rescaled to keep every episode's sync
+    wall clock (:func:`with_env_time`): what the prediction depends on that the measured baselines
+    do not pin down."""
+    rows = []
+    for ts in sets:
+        if ts.model != model:
+            continue
+        eps0 = bundle.episodes(ts.benchmark, ts.model)
+        warm = bundle.warm_start(ts.benchmark, ts.model)
+        for f in factors:
+            eps = [e for e in (with_env_time(ep, f) for ep in eps0) if e is not None]
+            if len(eps) < len(eps0):
+                continue
+            sync = _per_episode(cachesim.replay(eps, strategy="sync", delay="recorded", seed=seed, record_events=False))
+            calls = sum(e.llm_calls.height for e in eps)
+            env = sum(K.end_step(e) * e.info.seconds_per_step for e in eps) / len(eps)
+            for s in ("agenticcache", TEXTBOOK):
+                v = _per_episode(cachesim.replay(eps, strategy=s, delay="recorded", seed=seed, prefill=warm,
+                                                 record_events=False))
+                rows.append({
+                    "benchmark": ts.benchmark, "model": ts.model, "factor": f, "strategy": s,
+                    "seconds_per_step": eps[0].info.seconds_per_step, "env_share": env / sync["latency_s"],
+                    "s_per_call": sum(float(e.llm_calls["latency_s"].sum()) for e in eps) / calls,
+                    "latency_vs_sync": v["latency_s"] / sync["latency_s"], "tokens_vs_sync": v["tokens"] / sync["tokens"],
+                    "success_pts_vs_sync": 100 * (v["success"] - sync["success"]), "sync_success": sync["success"],
+                    "success": v["success"], "hit_rate": v["hit_rate"], "at_budget": v["at_budget"],
+                })
+    return pl.DataFrame(rows)
 
 
 def headline_frame(st: pl.DataFrame, strategy: str = "agenticcache") -> pl.DataFrame:
     """Per delay model: the mean over cells of ``strategy``'s latency and token change (ratio -
     1) and success difference (points), against the measured and against the replayed sync."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     for delay in st["delay"].unique(maintain_order=True).to_list():
         f = st.filter((pl.col("delay") == delay) & (pl.col("strategy") == strategy))
         if f.height == 0:
             continue
         rel = f.filter(pl.col("sync_success") > 0)
         rows.append({
-            "delay": delay, "cells": f.height,
+            "strategy": strategy, "delay": delay, "cells": f.height,
             "latency_vs_measured": float(f["latency_vs_measured"].mean()) - 1,
             "latency_vs_sync": float(f["latency_vs_sync"].mean()) - 1,
             "tokens_vs_measured": float(f["tokens_vs_measured"].mean()) - 1,
@@ -400,7 +463,9 @@ def render(f: Fidelity) -> str:
     L.append("### Mean over cells against the paper's headline (AgenticCache)")
     L.append("")
     L.append(f"The paper's numbers are from {HEADLINE_SOURCE}; the replay's are the mean over the {n_cells} cells "
-             "of each cell's ratio (minus 1) or difference.")
+             "of each cell's ratio (minus 1) or difference, for AgenticCache under the loops the artifact's agents "
+             f"run (`agenticcache`, the default) and under the paper's textbook loop (`{TEXTBOOK}`: a miss blocks "
+             "on the LLM, a periodic updater); `docs/model.md`, Loop models.")
     L.append("")
     head = ["", "paper"]
     rows_l: list[list[str]] = [["latency", _pct(PAPER_HEADLINE["latency"])],
@@ -410,7 +475,8 @@ def render(f: Fidelity) -> str:
                                 f"{_pct(PAPER_HEADLINE['success'])} (if relative)"],
                                ["cells where success rises / falls against sync", "-"]]
     for h in hl.iter_rows(named=True):
-        head += [f"{h['delay']}: vs measured", f"{h['delay']}: vs replayed sync"]
+        name = "artifact loops" if h["strategy"] == "agenticcache" else "textbook loop"
+        head += [f"{name}, {h['delay']}: vs measured", f"{name}, {h['delay']}: vs replayed sync"]
         rows_l[0] += [_pct(h["latency_vs_measured"]), _pct(h["latency_vs_sync"])]
         rows_l[1] += [_pct(h["tokens_vs_measured"]), _pct(h["tokens_vs_sync"])]
         rows_l[2] += [_pts(h["success_pts_vs_measured"]), _pts(h["success_pts_vs_sync"])]
@@ -534,30 +600,60 @@ def _mechanisms(f: Fidelity) -> list[str]:
     ac = st.filter(pl.col("strategy") == "agenticcache")
     others = st.filter(pl.col("strategy") != "sync")
     up = others.filter(pl.col("success_pts_vs_sync") > 1e-9)
-    down = ac.filter(pl.col("success_pts_vs_sync") < -1e-9)
     unprod = [cells[k]["unproductive_share"] for k in cells]
     skipped = float(ac["skipped"].mean()) if "skipped" in ac.columns else float("nan")
+    tb = st.filter(pl.col("strategy") == TEXTBOOK)
     L.append(
         "**The cached strategies follow the reference, with one exception.** The replay takes the trace as the "
-        "correct path: a hit runs the reference's next decision sooner, a wrong plan is pure waste, and the "
-        "environment waits for no step during the reference's own LLM waits, so a hit saves wall time but no step. "
+        "correct path: a hit runs the reference's next decision sooner, a wrong plan is pure waste, and under the "
+        "synchronous loop the environment waits for no step during the reference's own LLM waits. "
         f"The traces mark {100 * min(unprod):.0f}-{100 * max(unprod):.0f} % of their decisions unproductive "
         "(rejected or failed actions, waits, refused tries, wasted turns). The exception is that imperfect "
         "reference (issue 11 item 2, `EngineConfig.skip_unproductive`): a cache hit or draft that is the agent's "
         "next productive plan serves that decision and skips the unproductive ones before it, with their steps "
         f"and calls (AgenticCache skips {skipped:.1f} decisions per episode on average here). Over "
         f"the {others.height} non-sync results above, success rises against the replayed sync in "
-        f"{'none' if up.height == 0 else f'{up.height}'}; "
-        f"AgenticCache loses success in {down.height} of {ac.height} "
-        f"(mean {float(ac['success_pts_vs_sync'].mean()):+.1f} points, at most "
-        f"{float(ac['success_pts_vs_sync'].min()):+.1f}): the steps its wrong hits waste outweigh the steps its "
-        f"skips save. The paper's {_pct(PAPER_HEADLINE['success'])} also rests on mechanisms that are **not "
-        "implemented yet** (issue 11, item 1): loop models as the artifact runs them (a miss never blocks "
-        "on the LLM: TDW-MAT takes an unfiltered, then a random available plan, COOK/GAME wait a step and block "
-        "only when every agent waits; one background query in flight per agent, back to back; "
-        "`shared/artifact/MECHANICS.md`). Until then, read the success columns of section 2 as a lower bound "
-        "and the latency and token columns as what the cache saves on the reference's own decisions.")
+        f"{'none' if up.height == 0 else f'{up.height}'}.")
     L.append("")
+    if ac.height and tb.height:
+        def rng(frame: pl.DataFrame, col: str, scale: float = 1.0, fmt: str = ".0f") -> str:
+            lo, hi = scale * float(frame[col].min()), scale * float(frame[col].max())
+            a, b = f"{lo:{fmt}}", f"{hi:{fmt}}"
+            if a == b:
+                return a
+            return f"{a} to {b}" if lo < 0 or "+" in fmt else f"{a}-{b}"
+
+        per_call = []
+        for r in cal.filter(pl.col("model") == "gpt-5").iter_rows(named=True):
+            tf = cells[(r["benchmark"], r["model"])]
+            loop = BENCHMARK_LOOPS.get(r["benchmark"], "textbook")
+            if LOOP_DEFAULTS[loop][LOOP_KNOBS.index("miss")] == "wait" and tf["seconds_per_step"] and r["closed_s_per_call"]:
+                q = r["closed_s_per_call"] * tf["calls_per_decision"]
+                per_call.append(f"{r['benchmark']} {q / tf['seconds_per_step']:.0f}")
+        per_b = []
+        for b in ac["benchmark"].unique(maintain_order=True).to_list():
+            g = ac.filter(pl.col("benchmark") == b)
+            per_b.append(f"{b} {rng(g, 'success_pts_vs_sync', fmt='+.0f')} points, {rng(g, 'at_budget', 100)} % of "
+                         f"episodes at the budget, {rng(g, 'misses', fmt='.1f')} misses and "
+                         f"{rng(g, 'wasted_steps', fmt='.0f')} wasted steps per episode")
+        L.append(
+            "**Under the artifact's loops no decision waits for the LLM, and the steps pay for it.** With the "
+            "loops the trace's agents run (the default; `docs/model.md`, Loop models) a miss never blocks: "
+            "TDW-MAT (CoELA) runs an unfiltered, then a random plan; COOK/GAME (COMBO) and BEHAVIOR-1K (COHERENT) "
+            "wait while the environment runs on, so a miss costs the waiting agent about one LLM latency of steps "
+            "(a gpt-5 query's recorded latency over the seconds per step: " + ", ".join(per_call) + " steps); each "
+            "agent keeps one query in flight back to back. Wall time falls further than under the textbook loop "
+            f"({rng(ac, 'latency_vs_sync', fmt='.2f')}x sync against {rng(tb, 'latency_vs_sync', fmt='.2f')}x) and "
+            f"so do tokens ({rng(ac, 'tokens_vs_sync', fmt='.2f')}x against {rng(tb, 'tokens_vs_sync', fmt='.2f')}x), "
+            "but the steps that the synchronous loop never spent on an LLM wait are now spent on wrong plans and "
+            "waits, within the same step budget: " + "; ".join(per_b) + f" (mean "
+            f"{float(ac['success_pts_vs_sync'].mean()):+.1f} points; the textbook loop "
+            f"{float(tb['success_pts_vs_sync'].mean()):+.1f}). How many steps an LLM wait costs is the ratio of the "
+            "call's latency to the environment's time per step, which the measured baselines do not pin down "
+            "(section 4). BEHAVIOR-1K's COHERENT loop differs: its oracle, asked back to back, hands out "
+            "instruction chains that run without a call, and its budget counts the oracle's answers rather than "
+            "steps, so its waits cost no budget.")
+        L.append("")
 
     pa = st.filter(pl.col("strategy") == "parallel")
     sp = st.filter(pl.col("strategy") == "speculative")
@@ -583,8 +679,35 @@ def _mechanisms(f: Fidelity) -> list[str]:
     L.append("")
     L.append(_table(["benchmark", "replay", "paper"], rows, "lrr"))
     L.append("")
+    L.extend(_sensitivity(f))
     L.append(f"Regenerate with `make figures` (or `python -m analysis.fidelity {f.corpus_label}`); the paper-sized "
              "corpus comes from `make traces-paper`.")
+    return L
+
+
+def _sensitivity(f: Fidelity) -> list[str]:
+    sv = f.sensitivity
+    if sv.height == 0:
+        return []
+    L = ["## 4. What the prediction depends on: environment time per step", ""]
+    L.append(
+        "The measured baselines fix each episode's wall clock, not how it splits between the environment and "
+        "the LLM: the seconds per step of the task models are assumptions (section 3). Under the synchronous loop "
+        "the split changes nothing; under the artifact's loops it decides how many steps an LLM wait costs. Below, "
+        "every gpt-5 episode's environment time per step is multiplied by a factor and its LLM latencies scaled "
+        "so that its sync wall clock stays the same (`analysis.fidelity.with_env_time`; recorded delays, warm "
+        "start; a factor at which the environment alone would exceed an episode's wall clock is left out):")
+    L.append("")
+    rows = []
+    for r in sv.iter_rows(named=True):
+        rows.append([r["benchmark"], r["strategy"], f"{r['factor']:g}", f"{r['seconds_per_step']:g}",
+                     f"{100 * r['env_share']:.0f}", f"{r['s_per_call']:.1f}", f"{r['latency_vs_sync']:.2f}",
+                     f"{r['tokens_vs_sync']:.2f}", _pts(r["success_pts_vs_sync"]), f"{100 * r['at_budget']:.0f}",
+                     f"{r['hit_rate']:.2f}"])
+    L.append(_table(["benchmark", "strategy", "factor", "s/step", "env share of sync %", "s/call",
+                     "latency x sync", "tokens x sync", "success pts vs sync", "episodes at budget %", "hit rate"],
+                    rows, "ll" + "r" * 9))
+    L.append("")
     return L
 
 

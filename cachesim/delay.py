@@ -40,7 +40,15 @@ from typing import Any, ClassVar
 import numpy as np
 
 from cachesim.draws import S_DELAY, normal, uniform
-from cachesim.episode_data import EP_FALLBACK_LAT, US, EpisodeData, R, model_ratio
+from cachesim.episode_data import (
+    EP_FALLBACK_LAT,
+    MODEL_ORACLE,
+    MODEL_OWN,
+    US,
+    EpisodeData,
+    R,
+    model_ratio,
+)
 from cachesim.errors import ConfigError
 from cachesim.llm_models import get_model
 from cachesim.registry import Registry
@@ -242,20 +250,27 @@ def alloc(dki, dkf, n_agents):
 
 
 def service(dki, dkf, dr, ep, a, row, m):
-    """The latency of the base model, without queueing."""
+    """The latency of the base model, without queueing (``m``: the target, the draft, or a part of the
+    row's calls answered by the target, MODEL_ORACLE or MODEL_OWN)."""
     tag = dki[K_TAG]
-    o = F_MODEL + 4 * m
+    o = F_MODEL + 4 * (m if m < 2 else 0)
     p0 = dkf[o]
     p1 = dkf[o + 1]
     p2 = dkf[o + 2]
     planner = dkf[o + 3] != 0.0
+    calls = ep.R[row, R.N_CALLS]
+    lat = ep.R[row, R.LAT_US]
+    if m == MODEL_ORACLE:
+        calls = ep.R[row, R.ORACLE_CALLS]
+        lat = ep.R[row, R.ORACLE_LAT_US]
+    elif m == MODEL_OWN:
+        calls -= ep.R[row, R.ORACLE_CALLS]
+        lat -= ep.R[row, R.ORACLE_LAT_US]
     if tag == T_RECORDED:
-        n = ep.R[row, R.N_CALLS]
-        base = ep.R[row, R.LAT_US] if n else ep.I[EP_FALLBACK_LAT]
+        base = lat if calls else ep.I[EP_FALLBACK_LAT]
         if planner:
             return np.int64(round(base * dkf[F_SCALE]))
         return np.int64(round(base * p0 * dkf[F_SCALE]))
-    calls = ep.R[row, R.N_CALLS]
     if calls < 1:
         calls = 1
     if tag == T_CONSTANT:

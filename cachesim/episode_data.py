@@ -82,6 +82,9 @@ class EpisodeData:
     field_sizes: dict[str, int] = field(default_factory=dict)
     productive: list[bool] = field(default_factory=list)
     """Per row; empty means every decision was productive (an EpisodeData built by hand)."""
+    oracle: list[tuple[int, int, int, int]] = field(default_factory=list)
+    """Per row, the part of its calls a central oracle made (purpose ``oracle``): ``(calls, input
+    tokens, output tokens, latency us)``; empty means none did."""
     _views: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def kernel_view(self, models: tuple[str, str]) -> Ep:
@@ -155,6 +158,7 @@ class EpisodeData:
         in_tok = [0] * n
         out_tok = [0] * n
         rec_lat_us = [0] * n
+        oracle = [[0, 0, 0, 0] for _ in range(n)]
         calls = ep.llm_calls
         row_of_index: list[dict[int, int]] = [dict() for _ in range(n_agents)]
         for r in range(n):
@@ -167,7 +171,8 @@ class EpisodeData:
             c_in = calls["input_tokens"].to_list()
             c_out = calls["output_tokens"].to_list()
             c_dec = calls["decision"].to_list()
-            for a, s, lat, ti, to, dec in zip(c_agent, c_step, c_lat, c_in, c_out, c_dec, strict=True):
+            c_oracle = (calls["purpose"] == "oracle").to_list() if "purpose" in calls.columns else [False] * calls.height
+            for a, s, lat, ti, to, dec, orc in zip(c_agent, c_step, c_lat, c_in, c_out, c_dec, c_oracle, strict=True):
                 r = row_of_index[a].get(dec) if dec is not None else None
                 if r is None:
                     r = _pending_row(start, agent_lo[a], agent_hi[a], s)
@@ -179,6 +184,12 @@ class EpisodeData:
                 in_tok[r] += ti
                 out_tok[r] += to
                 rec_lat_us[r] += lat_us
+                if orc:
+                    o = oracle[r]
+                    o[0] += 1
+                    o[1] += ti
+                    o[2] += to
+                    o[3] += lat_us
 
         event_after = [False] * n
         ev = ep.events
@@ -223,6 +234,7 @@ class EpisodeData:
             fraction_success=info.success_rule == "fraction",
             median_dur=float(np.median([x for x in dur if x > 0])) if any(x > 0 for x in dur) else 0.0,
             field_sizes={f.name: f.size_bytes for f in info.metadata_fields},
+            oracle=[tuple(o) for o in oracle],
         )
 
 
@@ -241,6 +253,9 @@ class R(IntEnum):
     EVENT_AFTER = 9
     NEXT_PRODUCTIVE = 10
     """The agent's first productive decision at or after this one (its ``row_end`` if none)."""
+    ORACLE_CALLS = 11
+    """Of ``N_CALLS``, the calls of a central oracle (purpose ``oracle``)."""
+    ORACLE_LAT_US = 12
 
 
 N_R = len(R)
@@ -248,7 +263,8 @@ N_R = len(R)
 
 Ep = namedtuple("Ep", ["R", "TOK", "AG", "TD_OFF", "TD_VAL", "CALL_LAT", "OUTPC", "I", "F"])
 """An episode as the kernel reads it (built by :mod:`cachesim.engine.run`): the row matrix
-``R[row, R.*]``, tokens of a query per row and model ``TOK[row, model, (in, out, calls)]``, each
+``R[row, R.*]``, tokens of a query per row and model ``TOK[row, model, (in, out, calls)]`` (models: target, draft,
+:data:`MODEL_ORACLE`, :data:`MODEL_OWN`), each
 agent's rows ``AG[agent] = (lo, hi)``, the durations of each plan type ``TD_VAL[TD_OFF[t]:
 TD_OFF[t+1]]``, the recorded call latencies, output tokens per recorded call per row, and
 scalars ``I`` (:data:`EP_I`) and ``F`` (:data:`EP_F`)."""
@@ -279,10 +295,15 @@ def _build_ep(d: EpisodeData, models: tuple[str, str]) -> Ep:
                 k = r
             nxt[r] = k
     rows[:, R.NEXT_PRODUCTIVE] = nxt
-    tok = np.zeros((n, 2, 3), dtype=np.int64)
+    if d.oracle:
+        rows[:, R.ORACLE_CALLS] = [o[0] for o in d.oracle]
+        rows[:, R.ORACLE_LAT_US] = [o[3] for o in d.oracle]
+    tok = np.zeros((n, 4, 3), dtype=np.int64)
     for m, name in enumerate(models):
         for r in range(n):
             tok[r, m] = row_tokens(d, r, name)
+    for r in range(n):
+        tok[r, MODEL_ORACLE], tok[r, MODEL_OWN] = part_tokens(d, r)
     ag = np.array([[lo, hi] for lo, hi in zip(d.agent_lo, d.agent_hi, strict=True)], dtype=np.int64).reshape(-1, 2)
     off = np.zeros(d.n_types + 1, dtype=np.int64)
     vals: list[int] = []
@@ -321,6 +342,22 @@ def model_ratio(model: str, planner: str, what: str, family: str) -> float:
     if what == "latency":
         return m.latency[family].median / p.latency[family].median
     return m.output_tokens.median / p.output_tokens.median
+
+
+MODEL_ORACLE, MODEL_OWN = 2, 3
+"""Query "models" beyond the target (0) and draft (1): the target model answering only a part of a
+row's recorded calls, those of a central oracle or the agent's own (``TOK[row, m]``; the delay
+models read the matching part of the row's latency)."""
+
+
+def part_tokens(data: EpisodeData, row: int) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+    """``(oracle part, own part)`` of ``row``'s recorded calls as ``(input, output, calls)``; a part
+    without a recorded call is one call of the episode's median tokens."""
+    oc, oi, oo, _ = data.oracle[row] if data.oracle else (0, 0, 0, 0)
+    n = data.n_calls[row]
+    own = (data.in_tok[row] - oi, data.out_tok[row] - oo, n - oc)
+    fallback = (data.fallback_in, data.fallback_out, 1)
+    return ((oi, oo, oc) if oc else fallback), (own if own[2] else fallback)
 
 
 def row_tokens(data: EpisodeData, row: int, model: str) -> tuple[int, int, int]:

@@ -41,7 +41,8 @@ def test_tables_have_one_row_per_cell_delay_and_strategy(fid: F.Fidelity) -> Non
     assert st.height == len(CELLS) * len(F.DELAYS) * len(F.STRATEGIES)
     assert set(st.select("benchmark", "model", "delay", "strategy").rows()) == {
         (b, m, d, s) for b, m in CELLS for d in F.DELAYS for s in F.STRATEGIES}
-    assert fid.headline["delay"].to_list() == list(F.DELAYS)
+    assert fid.headline.select("strategy", "delay").rows() == [
+        (s, d) for s in ("agenticcache", F.TEXTBOOK) for d in F.DELAYS]
     assert (fid.headline["cells"] == len(CELLS)).all()
     sync = st.filter(pl.col("strategy") == "sync")
     assert (sync["latency_vs_sync"] == 1.0).all() and (sync["success_pts_vs_sync"] == 0.0).all()
@@ -84,7 +85,7 @@ def test_strategy_rows_are_what_replay_gives(fid: F.Fidelity) -> None:
 
 def test_headline_is_the_mean_over_cells(fid: F.Fidelity) -> None:
     ac = fid.strategies.filter((pl.col("strategy") == "agenticcache") & (pl.col("delay") == "recorded"))
-    h = fid.headline.filter(pl.col("delay") == "recorded").row(0, named=True)
+    h = fid.headline.filter((pl.col("delay") == "recorded") & (pl.col("strategy") == "agenticcache")).row(0, named=True)
     assert h["latency_vs_sync"] == pytest.approx(float(ac["latency_vs_sync"].mean()) - 1)
     assert h["success_pts_vs_measured"] == pytest.approx(float(ac["success_pts_vs_measured"].mean()))
 
@@ -93,10 +94,32 @@ def test_page_names_its_corpus_and_every_section(fid: F.Fidelity) -> None:
     text = F.render(fid)
     assert "**two bundled folders**" in text and "not the paper's sizes" in text
     for head in ("## 1. Calibration", "## 2. Every strategy", "### Delay model `recorded`",
-                 "### Delay model `lognormal`", "## 3. What produces the differences"):
+                 "### Delay model `lognormal`", "## 3. What produces the differences", "## 4. What the prediction"):
         assert head in text
-    assert "-65 %" in text and "not implemented yet" in text and "behavior-1k gpt-5-nano misses latency" in text
+    assert "-65 %" in text and "behavior-1k gpt-5-nano misses latency" in text
+    assert "no decision waits for the LLM" in text and "textbook loop" in text
     assert text.count("\n| tdw-game | gpt-5 | agenticcache |") == len(F.DELAYS)
+
+
+def test_the_environment_time_changes_the_split_not_the_sync_wall_clock() -> None:
+    eps = list(read_episodes(trace_paths(TRACES / "tdw-game" / "gpt-5")))
+    for factor in (2.0, 4.0):
+        moved = [F.with_env_time(ep, factor) for ep in eps]
+        assert all(m is not None for m in moved)
+        r = cachesim.replay(moved, strategy="sync", delay="recorded", record_events=False)
+        r0 = cachesim.replay(eps, strategy="sync", delay="recorded", record_events=False)
+        assert r.totals["latency_s"] == pytest.approx(r0.totals["latency_s"], abs=1e-3 * len(eps))
+        assert r.episodes["latency_s"].to_list() == [m.info.wall_clock_us / 1e6 for m in moved]
+        assert moved[0].info.seconds_per_step == factor * eps[0].info.seconds_per_step
+    assert F.with_env_time(eps[0], 1e6) is None
+
+
+def test_sensitivity_rows_cover_each_gpt5_cell_factor_and_loop(fid: F.Fidelity) -> None:
+    sv = fid.sensitivity
+    assert set(sv.select("benchmark", "factor", "strategy").rows()) == {
+        ("tdw-game", f, s) for f in F.ENV_FACTORS for s in ("agenticcache", F.TEXTBOOK)}
+    shares = sv.filter(pl.col("strategy") == "agenticcache").sort("factor")["env_share"].to_list()
+    assert shares == sorted(shares) and shares[0] < shares[-1]
 
 
 def test_write_is_atomic_and_replaces_the_page(corpus: Path, tmp_path: Path) -> None:

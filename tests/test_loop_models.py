@@ -11,7 +11,7 @@ import pytest
 from test_engine import write_episode
 
 from cachesim.replay import replay
-from cachesim.trace import read_episode
+from cachesim.trace import Agent, EpisodeInfo, FieldSpec, TraceWriter, read_episode
 from cachesim.trace.validate import validate_file
 
 
@@ -97,3 +97,57 @@ def test_bundled_traces_name_their_loop_model() -> None:
         path = sorted((root / bench / "gpt-5").glob("*.mcap"))[0]
         assert read_episode(path).info.loop_model == loop
         assert validate_file(str(path)) == []
+
+
+def _oracle_episode(path: Path, budget: int = 10):
+    """Agent a: a burst of two oracle-planned actions at steps 0-2; agent b: a wait (no call,
+    unproductive) at steps 0-2, then one oracle-planned action. Each oracle call takes 2 s, each
+    robot call 3 s (sps 1 s)."""
+    info = EpisodeInfo(benchmark="behavior-1k", episode_id=path.stem, planner_model="gpt-5",
+                       agents=(Agent("a", "arm"), Agent("b", "dog")), step_budget=budget, seconds_per_step=1.0,
+                       plan_types=("grab", "put", "wait"), metadata_fields=(FieldSpec("held", "int", 1),),
+                       success=True, subgoals_done=2, subgoals_total=2)
+    with TraceWriter(path, info) as w:
+        for k, (t, g) in enumerate((("grab", 0), ("put", 1))):
+            w.decision("a", step=k, end_step=k + 1, plan=f"{t} x", plan_type=t, metadata={"held": 0},
+                       subgoals_completed=g)
+            w.llm_call("a", step=k, latency_s=2.0, input_tokens=1000, output_tokens=10, model="gpt-5", plan=f"{t} x",
+                       decision=k, purpose="oracle")
+            w.llm_call("a", step=k, latency_s=3.0, input_tokens=100, output_tokens=1, model="gpt-5", plan=f"{t} x",
+                       decision=k)
+        w.decision("b", step=0, end_step=2, plan="wait", plan_type="wait", metadata={"held": 0}, outcome="failed",
+                   productive=False)
+        w.decision("b", step=2, end_step=3, plan="put y", plan_type="put", metadata={"held": 0}, subgoals_completed=1)
+        w.llm_call("b", step=2, latency_s=2.0, input_tokens=1000, output_tokens=10, model="gpt-5", plan="put y",
+                   decision=1, purpose="oracle")
+        w.llm_call("b", step=2, latency_s=3.0, input_tokens=100, output_tokens=1, model="gpt-5", plan="put y",
+                   decision=1)
+        w.finish(success=True, subgoals_done=2, end_step=3)
+    return read_episode(path)
+
+
+def test_the_oracle_hands_out_chains_that_run_without_a_call(tmp_path: Path) -> None:
+    # t=0 the oracle is asked about a (its burst comes first); both agents wait for its first
+    # answer. t=2: a holds the chain [grab, put] and runs it (steps 0-2), asking its own LLM once
+    # (3 s); b misses on its wait and waits (it holds no instruction, so it asks nothing); the
+    # oracle is asked about b. t=4: b's chain [put] skips its wait and runs (step 2-3), b asks its
+    # own LLM, and the oracle is asked again (about a, still on its last action then). End at 5 s,
+    # 3 steps; calls: 3 oracle + 2 own.
+    ep = _oracle_episode(tmp_path / "o.mcap")
+    assert ep.info.loop == "coherent"
+    r = replay(ep, strategy="agenticcache", delay="recorded")
+    t = r.totals
+    assert t["success_rate"] == 1.0 and t["steps"] == 3
+    assert t["latency_s"] == pytest.approx(5.0)
+    assert t["llm_calls"] == 5
+    assert t["input_tokens"] == 3 * 1000 + 2 * 100 and t["output_tokens"] == 3 * 10 + 2
+    assert t["right_hits"] == 3 and t["skipped"] == 1 and t["misses"] == 1
+    without = replay(ep, strategy="agenticcache:oracle=none", delay="recorded").totals
+    assert without["input_tokens"] % 1100 == 0  # every query asks about a row's calls, oracle's included
+
+
+def test_the_oracle_budget_counts_its_answers(tmp_path: Path) -> None:
+    ep = _oracle_episode(tmp_path / "b.mcap", budget=1)
+    t = replay(ep, strategy="agenticcache", delay="recorded").totals
+    assert t["success_rate"] == 0.0 and t["latency_s"] == pytest.approx(4.0)
+    assert replay(ep, strategy="agenticcache", delay="recorded").episodes["budget_exhausted"].to_list() == [True]

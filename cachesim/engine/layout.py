@@ -9,6 +9,10 @@ from __future__ import annotations
 
 from enum import IntEnum
 
+from cachesim.episode_data import MODEL_ORACLE, MODEL_OWN
+
+__all__ = ["MODEL_ORACLE", "MODEL_OWN"]
+
 ACTIVE, BLOCKED, DONE = 0, 1, 2
 """An agent's status."""
 
@@ -60,6 +64,10 @@ class S(IntEnum):
     N_EVENTS = 19
     LLM_FREE = 20
     """When the LLM is next free, with serial calls (``E.SERIAL``)."""
+    BUDGET = 21
+    """The step budget (the episode's, unless the strategy's ``begin`` sets another)."""
+    STOP = 22
+    """Set by a strategy (``loop.stop``): the episode ends at the current step, as by its budget."""
 
 
 N_S = len(S)
@@ -151,7 +159,9 @@ class Q(IntEnum):
 N_Q = len(Q)
 
 MODEL_TARGET, MODEL_DRAFT = 0, 1
-"""The two models a query may go to: the planner (target) model and the draft model."""
+"""The two models a query may go to: the planner (target) model and the draft model; also
+:data:`~cachesim.episode_data.MODEL_ORACLE` and :data:`~cachesim.episode_data.MODEL_OWN`, the
+target answering one part of a row's calls."""
 
 
 

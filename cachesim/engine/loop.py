@@ -238,7 +238,8 @@ def block(j, a, q):
 
 def query(j, a, row, blocking, model, tag, p0, p1, p2):
     """Issue an LLM query about reference decision ``row`` to ``model`` (MODEL_TARGET or
-    MODEL_DRAFT); its tokens and calls are charged now. ``blocking``: 0, ``a`` goes on;
+    MODEL_DRAFT; MODEL_ORACLE or MODEL_OWN: the target, about that part of the row's calls); its
+    tokens and calls are charged now. ``blocking``: 0, ``a`` goes on;
     ``WAIT_WORLD``, ``a`` waits for it and, with ``E.WORLD``, the environment pauses meanwhile;
     ``WAIT_AGENT``, ``a`` waits while the environment runs on (its steps pass). With serial
     calls the query is served once the previous one has been answered. Returns the query id
@@ -247,8 +248,9 @@ def query(j, a, row, blocking, model, tag, p0, p1, p2):
     if lat < 0:
         fail(j, E_NEG_LAT, lat)
         return -1
-    j.C[a, C.IN_TOK_TARGET + 2 * model] += j.ep.TOK[row, model, 0]
-    j.C[a, C.OUT_TOK_TARGET + 2 * model] += j.ep.TOK[row, model, 1]
+    mc = model if model < 2 else 0
+    j.C[a, C.IN_TOK_TARGET + 2 * mc] += j.ep.TOK[row, model, 0]
+    j.C[a, C.OUT_TOK_TARGET + 2 * mc] += j.ep.TOK[row, model, 1]
     j.C[a, C.CALLS] += j.ep.TOK[row, model, 2]
     q = j.S[S.N_Q]
     if q >= j.Q.shape[0]:
@@ -331,6 +333,55 @@ def idle(j, a, steps, undo):
     push_step(j, s + steps, 1, a, IDLE_END, j.A[a, A.VER])
 
 
+def park(j, a):
+    """Agent ``a`` waits, for no query, until the strategy calls :func:`wake`; the environment
+    runs on while another agent acts."""
+    if j.A[a, A.STATUS] == BLOCKED:
+        fail(j, E_ALREADY_BLOCKED, a)
+        return
+    j.A[a, A.STATUS] = BLOCKED
+    j.S[S.N_ACTIVE] -= 1
+    j.A[a, A.BLOCK_US] = j.S[S.NOW]
+    j.A[a, A.BLOCK_Q] = -1
+    update_running(j)
+
+
+def unblock(j, a):
+    """Agent ``a`` stops waiting; its wait is counted."""
+    q = j.A[a, A.BLOCK_Q]
+    if q >= 0 and j.Q[q, Q.BLOCKING] == WAIT_WORLD:
+        j.S[S.N_BLOCKED] -= 1
+    j.A[a, A.BLOCK_Q] = -1
+    j.A[a, A.STATUS] = ACTIVE
+    j.S[S.N_ACTIVE] += 1
+    w = j.S[S.NOW] - j.A[a, A.BLOCK_US]
+    j.C[a, C.WAIT_US] += w
+    if j.A[a, A.CUR_KIND] == K_MISS:
+        j.C[a, C.MISS_WAIT_US] += w
+    if j.eki[E.RECORD] and j.A[a, A.LAST_EV] >= 0:
+        j.EV[j.A[a, A.LAST_EV], 7] += w
+    update_running(j)
+
+
+def wake(j, a):
+    """End agent ``a``'s wait (a :func:`park`, or a wait for a query, whose answer then comes to
+    the strategy without waking it) and let it decide at the next step boundary."""
+    if j.A[a, A.STATUS] != BLOCKED:
+        return
+    q = j.A[a, A.BLOCK_Q]
+    unblock(j, a)
+    if q >= 0:
+        j.Q[q, Q.BLOCKING] = 0
+    push_step(j, step_now(j), 1, a, IDLE_END, j.A[a, A.VER])
+
+
+def stop(j):
+    """End the episode at the current step boundary, as a spent budget does (a strategy whose
+    loop counts its budget otherwise, e.g. in oracle responses, sets ``S[BUDGET]`` out of reach
+    in ``begin`` and stops the episode itself)."""
+    j.S[S.STOP] = 1
+
+
 def timer(j, a, step, tag):
     """Call the strategy's ``on_timer(a, tag)`` at step boundary ``step``."""
     push_step(j, step, 2, a, TIMER, tag)
@@ -402,7 +453,7 @@ def executed_since(j, a, pos, t):
 def finish_agent(j, a):
     if j.A[a, A.STATUS] == ACTIVE:
         j.S[S.N_ACTIVE] -= 1
-    elif j.A[a, A.STATUS] == BLOCKED and j.Q[j.A[a, A.BLOCK_Q], Q.BLOCKING] == WAIT_WORLD:
+    elif j.A[a, A.STATUS] == BLOCKED and j.A[a, A.BLOCK_Q] >= 0 and j.Q[j.A[a, A.BLOCK_Q], Q.BLOCKING] == WAIT_WORLD:
         j.S[S.N_BLOCKED] -= 1
     j.A[a, A.STATUS] = DONE
     j.S[S.N_DONE] += 1
@@ -445,9 +496,9 @@ def plan_end(j, a):
     decide(j, a)
 
 
-def end_by_budget(j):
+def end_by_budget(j, b):
+    """The episode ends at step ``b`` without every agent done (its budget ran out)."""
     s = j.S
-    b = j.ep.I[EP_BUDGET]
     s[S.BY_BUDGET] = 1
     s[S.END_US] = s[S.NOW]
     s[S.END_STEP] = b
@@ -469,18 +520,7 @@ def end_by_budget(j):
 def answer_arrives(j, q):
     a = j.Q[q, Q.AGENT]
     if j.Q[q, Q.BLOCKING] and j.A[a, A.BLOCK_Q] == q:
-        j.A[a, A.BLOCK_Q] = -1
-        j.A[a, A.STATUS] = ACTIVE
-        if j.Q[q, Q.BLOCKING] == WAIT_WORLD:
-            j.S[S.N_BLOCKED] -= 1
-        j.S[S.N_ACTIVE] += 1
-        w = j.S[S.NOW] - j.A[a, A.BLOCK_US]
-        j.C[a, C.WAIT_US] += w
-        if j.A[a, A.CUR_KIND] == K_MISS:
-            j.C[a, C.MISS_WAIT_US] += w
-        if j.eki[E.RECORD] and j.A[a, A.LAST_EV] >= 0:
-            j.EV[j.A[a, A.LAST_EV], 7] += w
-        update_running(j)
+        unblock(j, a)
     S_on_answer(j, q)
 
 
@@ -491,8 +531,8 @@ def run_job(j):
     ep = j.ep
     n_agents = j.A.shape[0]
     sps = ep.I[EP_SPS]
-    budget = ep.I[EP_BUDGET]
     S_begin(j)
+    budget = s[S.BUDGET]
     for a in range(n_agents):
         if j.A[a, A.PENDING] >= j.A[a, A.ROW_END]:
             finish_agent(j, a)
@@ -509,6 +549,9 @@ def run_job(j):
     HS = j.HS
     HW = j.HW
     while s[S.N_DONE] < n_agents:
+        if s[S.STOP]:
+            end_by_budget(j, step_now(j))
+            return
         if s[S.ERR] != 0 or P_error(j.ps) != 0 or j.dr.need[0] != 0:
             if s[S.ERR] == 0:
                 need(j, H.POLICY)
@@ -525,7 +568,7 @@ def run_job(j):
                 t_budget = s[S.ANCHOR_T] + (budget - s[S.ANCHOR_S]) * sps
                 if s[S.HW_N] == 0 or HW[0, 0] > t_budget:
                     s[S.NOW] = t_budget
-                    end_by_budget(j)
+                    end_by_budget(j, budget)
                     return
             else:
                 have_step = True
@@ -582,6 +625,7 @@ def new_job(ep, eki, hint, U, Z, sd, ski, skf, pd, pki, pkf, dki, dkf):
         ag[a, A.LAST_EV] = -1
     st[S.N_ACTIVE] = n_agents
     st[S.RUNNING] = 1
+    st[S.BUDGET] = ep.I[EP_BUDGET]
     counters = np.zeros((n_agents, N_C), dtype=np.int64)
     hs = np.zeros((hint[H.HEAP], 6), dtype=np.int64)
     hw = np.zeros((hint[H.QUERIES], 3), dtype=np.int64)

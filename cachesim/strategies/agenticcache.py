@@ -3,7 +3,7 @@
 How the agent's loop runs around the cache is the **loop model** (``loop``; default: the one
 the trace names, ``docs/model.md``, Loop models): ``textbook`` is the paper's text, ``coela``,
 ``combo`` and ``coherent`` the artifact's TDW-MAT, TDW-COOK/GAME and BEHAVIOR-1K agents
-(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for six knobs, each of
+(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for seven knobs, each of
 which may be set on its own:
 
 * ``fallback``: after a lookup finds nothing, ``unfiltered`` looks again ignoring the state
@@ -28,6 +28,15 @@ which may be set on its own:
 * ``requery`` (``back_to_back``): ``after_plan``, a confirmation or a correction suppresses
   queries until the agent's next decision (CoELA's ``turn_on_llm``); ``alternate``, no query on
   a decision whose plan came from an answer (COMBO); ``always``, none is suppressed (COHERENT).
+* ``oracle``: ``chains`` (COHERENT) adds a central oracle, asked back to back; its first answer
+  is awaited by every agent; each answer addresses the agent whose next oracle-planned reference
+  decision comes first and hands it an instruction chain, that decision and the agent's
+  following productive decisions of the same burst (up to ``chain_max``), which the agent runs
+  without a call (a right hit: COHERENT's cache serves the chain, source
+  ``cache_oracle_augmented``). The budget counts oracle answers (the trace's step budget), not steps. Only
+  the agent holding the latest instruction queries its own LLM (about its own part of a
+  decision's calls); another agent that misses waits until the oracle addresses it. ``none``: no
+  oracle.
 
 Decision: a kept answer (``apply="next"``) runs first, if still executable. Otherwise the policy
 predicts from the agent's context and the pending decision's state. A prediction is a hit and
@@ -72,10 +81,14 @@ import numpy as np
 
 from cachesim.engine.layout import (
     ACTIVE,
+    BLOCKED,
+    DONE,
     K_ANSWER,
     K_MISS,
     K_RIGHT,
     K_WRONG,
+    MODEL_ORACLE,
+    MODEL_OWN,
     MODEL_TARGET,
     WAIT_AGENT,
     WAIT_WORLD,
@@ -83,6 +96,7 @@ from cachesim.engine.layout import (
     C,
     E,
     Q,
+    S,
 )
 from cachesim.engine.loop import (
     P_confirm,
@@ -96,16 +110,19 @@ from cachesim.engine.loop import (
     idle,
     interrupt,
     log_decision,
+    park,
     query,
     random_type,
     run_served,
     run_wrong,
     serves,
     step_now,
+    stop,
     timer,
     wait_for,
+    wake,
 )
-from cachesim.episode_data import EP_LOOP, EP_MEDIAN_DUR, R
+from cachesim.episode_data import EP_BUDGET, EP_LOOP, EP_MEDIAN_DUR, R
 from cachesim.errors import ConfigError
 from cachesim.strategies.base import STRATEGIES
 from cachesim.trace.schema import LOOP_MODELS
@@ -119,31 +136,42 @@ UPDATERS = ("periodic", "back_to_back")
 STALES = ("drop", "run")
 APPLIES = ("replace", "next")
 REQUERIES = ("after_plan", "alternate", "always")
+ORACLES = ("none", "chains")
 MISS_BLOCK, MISS_RANDOM, MISS_WAIT = range(3)
 UPD_PERIODIC, UPD_BACK_TO_BACK = range(2)
 STALE_DROP, STALE_RUN = range(2)
 APPLY_REPLACE, APPLY_NEXT = range(2)
 REQ_AFTER_PLAN, REQ_ALTERNATE, REQ_ALWAYS = range(3)
-LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery")
+ORACLE_NONE, ORACLE_CHAINS = range(2)
+LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery", "oracle")
 LOOP_DEFAULTS: dict[str, tuple[str, ...]] = {
-    "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan"),
-    "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan"),
-    "combo": ("none", "wait", "back_to_back", "run", "next", "alternate"),
-    "coherent": ("none", "wait", "back_to_back", "run", "next", "always"),
+    "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan", "none"),
+    "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan", "none"),
+    "combo": ("none", "wait", "back_to_back", "run", "next", "alternate", "none"),
+    "coherent": ("none", "wait", "back_to_back", "run", "next", "always", "chains"),
 }
 """Each loop model's values of :data:`LOOP_KNOBS` (``docs/model.md``, Loop models)."""
-_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES)
+_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES, ORACLES)
 N_M = len(LOOP_KNOBS)
 (K_UPDATES, K_REPLACEMENT, K_PERIOD, K_CONFIRM_SUPP, K_CORRECT_SUPP, K_REUSE, K_EXECUTED_CTX,
  K_EXCLUDE, K_MODES) = range(9)
 """``ski[K_MODES + i]``: the value of ``LOOP_KNOBS[i]`` (-1: the episode's loop model's), then
 ``ski[K_MODES + N_M + N_M * m + i]``: loop model ``m``'s."""
-M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY = range(6)
+M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY, M_ORACLE = range(7)
+K_CHAIN_MAX = K_MODES + N_M * (1 + len(LOOP_MODELS))
 F_PERIOD_FACTOR = 0
+ORACLE_Q = 3
+(O_ANSWERS, O_QUERY, O_HOLDER, O_CHAIN_LO, O_CHAIN_HI, N_O) = range(6)
+"""The oracle's state ``o[...]``: answers so far, the query in flight, the agent holding the latest
+instruction and its chain of rows ``[lo, hi)``."""
+UNBOUNDED = 1 << 40
 
-CacheData = namedtuple("CacheData", ["unused"])
-CacheState = namedtuple("CacheState", ["s", "m"])
-"""Per agent ``s[a, ...]``: the columns below; ``m[M_*]``: the job's resolved loop knobs."""
+CacheData = namedtuple("CacheData", ["next_oracle"])
+"""``next_oracle[row]``: the agent's first decision at or after ``row`` with an oracle call (its
+``row_end`` if none)."""
+CacheState = namedtuple("CacheState", ["s", "m", "o"])
+"""Per agent ``s[a, ...]``: the columns below; ``m[M_*]``: the job's resolved loop knobs; ``o``:
+the oracle's state."""
 (X_CTX_USED, X_INFLIGHT, X_CONFIRMED, X_CORRECTED_ROW, X_MISS_CTX, X_FORCED, X_TRIED_ROW, X_TRIED, X_PERIOD,
  X_KEPT, X_SUPPRESS, N_X) = range(12)
 """``X_FORCED``: a plan to run when the agent's undo ends; ``X_KEPT``: an answer kept for the next
@@ -173,6 +201,8 @@ class AgenticCacheStrategyConfig:
     stale: str = "loop"
     apply: str = "loop"
     requery: str = "loop"
+    oracle: str = "loop"
+    chain_max: int = 5
 
     def __post_init__(self) -> None:
         if self.context not in CONTEXTS:
@@ -187,10 +217,19 @@ class AgenticCacheStrategyConfig:
             v = getattr(self, name)
             if v != "loop" and v not in choices:
                 raise ConfigError(f"agenticcache strategy: {name} must be 'loop' or one of {choices}; got {v!r}")
+        if self.chain_max < 1:
+            raise ConfigError(f"agenticcache strategy: chain_max must be >= 1; got {self.chain_max!r}")
 
 
 def prepare(data, cfg):
-    return CacheData(np.zeros(1, dtype=np.int64))
+    nxt = np.zeros(data.n_rows, dtype=np.int64)
+    for lo, hi in zip(data.agent_lo, data.agent_hi, strict=True):
+        k = hi
+        for r in range(hi - 1, lo - 1, -1):
+            if data.oracle and data.oracle[r][0]:
+                k = r
+            nxt[r] = k
+    return CacheData(nxt)
 
 
 def pack(cfg: AgenticCacheStrategyConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -203,7 +242,7 @@ def pack(cfg: AgenticCacheStrategyConfig) -> tuple[np.ndarray, np.ndarray]:
     table = [choices.index(LOOP_DEFAULTS[m][i]) for m in LOOP_MODELS for i, choices in enumerate(_CHOICES)]
     ki = np.array([cfg.updates, cfg.replacement, -1 if cfg.query_period is None else cfg.query_period,
                    cfg.confirm_suppression, cfg.correction_suppression, cfg.reuse_inflight,
-                   cfg.context == "executed", not cfg.retry_wrong, *own, *table], dtype=np.int64)
+                   cfg.context == "executed", not cfg.retry_wrong, *own, *table, cfg.chain_max], dtype=np.int64)
     return ki, np.array([cfg.period_factor], dtype=np.float64)
 
 
@@ -215,7 +254,10 @@ def alloc(sd, ski, skf, n_agents):
         s[a, X_FORCED] = -1
         s[a, X_TRIED_ROW] = -1
         s[a, X_KEPT] = -1
-    return CacheState(s, np.zeros(N_M, dtype=np.int64))
+    o = np.zeros(N_O, dtype=np.int64)
+    o[O_QUERY] = -1
+    o[O_HOLDER] = -1
+    return CacheState(s, np.zeros(N_M, dtype=np.int64), o)
 
 
 def _period(j):
@@ -237,6 +279,9 @@ def begin(j):
     for i in range(N_M):
         v = j.ski[K_MODES + i]
         m[i] = v if v >= 0 else j.ski[K_MODES + N_M + N_M * j.ep.I[EP_LOOP] + i]
+    if m[M_ORACLE] == ORACLE_CHAINS:
+        j.S[S.BUDGET] = UNBOUNDED
+        _ask_oracle(j)
     if not _updating(j) or m[M_UPDATER] != UPD_PERIODIC:
         return
     p = _period(j)
@@ -273,15 +318,85 @@ def _background(j, a):
     ctx = j.ss.s[a, X_CTX_USED] if running != -1 else P_context(j.ps, a)
     n = j.A[a, A.N_EXEC]
     pos = n - 1 if running != -1 else n
-    j.ss.s[a, X_INFLIGHT] = query(j, a, j.A[a, A.PENDING], 0, MODEL_TARGET, BACKGROUND, ctx, running, pos)
+    j.ss.s[a, X_INFLIGHT] = query(j, a, j.A[a, A.PENDING], 0, _model(j), BACKGROUND, ctx, running, pos)
+
+
+def _model(j):
+    """What an agent's own query asks: the row's calls, or with an oracle only the agent's part."""
+    return MODEL_OWN if j.ss.m[M_ORACLE] == ORACLE_CHAINS else MODEL_TARGET
+
+
+def _ask_oracle(j):
+    """Send the oracle's next query, about the agent whose next oracle-planned decision (after
+    the chain it holds, if any) comes first in the reference (ties: the lower agent index); an
+    agent with decisions left but none oracle-planned is asked about its pending one."""
+    best = -1
+    best_row = -1
+    o = j.ss.o
+    for a in range(j.A.shape[0]):
+        if j.A[a, A.STATUS] == DONE:
+            continue
+        r = j.A[a, A.PENDING]
+        if o[O_HOLDER] == a and o[O_CHAIN_HI] > r:
+            r = o[O_CHAIN_HI]
+        end = j.A[a, A.ROW_END]
+        if r >= end:
+            continue
+        nxt = j.sd.next_oracle[r]
+        cand = nxt if nxt < end else r
+        if best == -1 or j.ep.R[cand, R.START] < j.ep.R[best_row, R.START]:
+            best = a
+            best_row = cand
+    if best == -1:
+        return
+    j.ss.o[O_QUERY] = query(j, best, best_row, 0, MODEL_ORACLE, ORACLE_Q, best_row, 0, 0)
+
+
+def _oracle_answer(j, q):
+    o = j.ss.o
+    o[O_QUERY] = -1
+    o[O_ANSWERS] += 1
+    if o[O_ANSWERS] > j.ep.I[EP_BUDGET]:
+        stop(j)
+        return
+    a = j.Q[q, Q.AGENT]
+    r0 = j.Q[q, Q.P0]
+    hi = r0 + 1
+    end = j.A[a, A.ROW_END]
+    while (hi < end and hi - r0 < j.ski[K_CHAIN_MAX] and j.ep.R[hi, R.GAP] == 0
+           and j.ep.R[hi, R.NEXT_PRODUCTIVE] == hi):
+        hi += 1
+    o[O_HOLDER] = a
+    o[O_CHAIN_LO] = r0
+    o[O_CHAIN_HI] = hi
+    first = o[O_ANSWERS] == 1
+    for b in range(j.A.shape[0]):
+        if (b == a or first) and j.A[b, A.STATUS] == BLOCKED:
+            wake(j, b)
+    _ask_oracle(j)
+
+
+def _chain_row(j, a):
+    """The row of ``a``'s instruction chain its next plan serves, or -1."""
+    o = j.ss.o
+    if o[O_HOLDER] != a:
+        return -1
+    r = j.A[a, A.PENDING]
+    lo = o[O_CHAIN_LO]
+    if r >= o[O_CHAIN_HI]:
+        return -1
+    if r >= lo:
+        return r
+    return serves(j, a, j.ep.R[lo, R.PTYPE]) if lo < j.A[a, A.ROW_END] else -1
 
 
 def _back_to_back(j, a):
     """With the ``back_to_back`` updater: a new query if ``a`` has none in flight and is not
-    suppressed."""
+    suppressed (with an oracle: only the agent holding its latest instruction asks)."""
     if (j.ss.m[M_UPDATER] == UPD_BACK_TO_BACK and _updating(j) and j.ss.s[a, X_INFLIGHT] == -1
             and not j.ss.s[a, X_SUPPRESS] and j.A[a, A.STATUS] == ACTIVE
-            and j.A[a, A.PENDING] < j.A[a, A.ROW_END]):
+            and j.A[a, A.PENDING] < j.A[a, A.ROW_END]
+            and (j.ss.m[M_ORACLE] != ORACLE_CHAINS or j.ss.o[O_HOLDER] == a)):
         _background(j, a)
 
 
@@ -294,6 +409,16 @@ def on_decision(j, a):
         return
     r = j.A[a, A.PENDING]
     ctx = P_context(j.ps, a)
+    if ss.m[M_ORACLE] == ORACLE_CHAINS:
+        if ss.o[O_ANSWERS] == 0:
+            park(j, a)
+            return
+        row = _chain_row(j, a)
+        if row >= 0:
+            log_decision(j, a, K_RIGHT, j.ep.R[row, R.PTYPE])
+            _run(j, a, ctx, j.ep.R[row, R.PTYPE])
+            _back_to_back(j, a)
+            return
     kept = ss.s[a, X_KEPT]
     if kept != -1:
         ss.s[a, X_KEPT] = -1
@@ -329,8 +454,10 @@ def on_decision(j, a):
     if miss == MISS_WAIT:
         if q != -1:
             wait_for(j, a, q, WAIT_AGENT)
+        elif ss.m[M_ORACLE] == ORACLE_CHAINS and ss.o[O_HOLDER] != a:
+            park(j, a)
         else:
-            ss.s[a, X_INFLIGHT] = query(j, a, r, WAIT_AGENT, MODEL_TARGET, BACKGROUND, ctx, -1, j.A[a, A.N_EXEC])
+            ss.s[a, X_INFLIGHT] = query(j, a, r, WAIT_AGENT, _model(j), BACKGROUND, ctx, -1, j.A[a, A.N_EXEC])
         return
     if j.ski[K_REUSE] and q != -1 and j.Q[q, Q.ROW] == r:
         wait_for(j, a, q, WAIT_WORLD)
@@ -377,6 +504,9 @@ def _apply(j, a, ans):
 
 
 def on_answer(j, q):
+    if j.Q[q, Q.TAG] == ORACLE_Q:
+        _oracle_answer(j, q)
+        return
     ss = j.ss
     a = j.Q[q, Q.AGENT]
     row = j.Q[q, Q.ROW]
@@ -415,6 +545,9 @@ def on_answer(j, q):
             if req == REQ_ALTERNATE:
                 ss.s[a, X_SUPPRESS] = 1
             _apply(j, a, ans)
+    if j.A[a, A.STATUS] == BLOCKED and j.A[a, A.BLOCK_Q] == -1:
+        wake(j, a)
+        return
     if waited and j.A[a, A.STATUS] == ACTIVE and j.A[a, A.PTYPE] == -1:
         r = j.A[a, A.PENDING]
         if ss.m[M_STALE] == STALE_RUN and _executable(j, r, ans) and not executed_since(j, a, j.Q[q, Q.P2], ans):
