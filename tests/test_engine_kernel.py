@@ -16,6 +16,7 @@ from test_engine import cycle, write_episode
 
 from cachesim.engine import EngineConfig
 from cachesim.replay import plan_lane, replay, replay_many
+from cachesim.strategies.agenticcache import LOOPS, MISSES
 from cachesim.trace import read_episodes
 from cachesim.warmstart import resolve_warm_start
 
@@ -45,6 +46,15 @@ def test_compiled_and_plain_python_agree_on_the_bundled_traces(corpus: tuple[lis
         assert fast.summary.equals(slow.summary), delay
 
 
+@pytest.mark.parametrize("loop", ["textbook", "coela", "combo", "coherent", "coherent,miss=block,apply=replace"])
+def test_every_loop_model_compiles_to_what_plain_python_gives(corpus: tuple[list, list], loop: str) -> None:
+    evals, train = corpus
+    fast = replay(evals, strategy=f"agenticcache:loop={loop}", delay="lognormal", seed=3, prefill=train)
+    slow = replay(evals, strategy=f"agenticcache:loop={loop}", delay="lognormal", seed=3, prefill=train, jit=False)
+    assert fast.totals == slow.totals
+    assert fast.events.equals(slow.events) and fast.plans.equals(slow.plans)
+
+
 def test_lanes_equal_separate_replays(corpus: tuple[list, list]) -> None:
     evals, train = corpus
     rng = np.random.default_rng(11)
@@ -56,7 +66,8 @@ def test_lanes_equal_separate_replays(corpus: tuple[list, list]) -> None:
             "sync": "sync",
             "parallel": "parallel" + (":events=false" if rng.random() < 0.5 else ""),
             "speculative": f"speculative:depth={int(rng.integers(1, 4))},draft_accuracy={rng.random():.2f}",
-            "agenticcache": f"agenticcache:period_factor={rng.uniform(0.5, 4):.2f},replacement={rng.random() < 0.5}",
+            "agenticcache": f"agenticcache:period_factor={rng.uniform(0.5, 4):.2f},replacement={rng.random() < 0.5},"
+                            f"loop={LOOPS[int(rng.integers(len(LOOPS)))]},miss={MISSES[int(rng.integers(len(MISSES)))]}",
         }[strategy]
         policy = f"agenticcache:scoring={['C*I', 'C', 'I'][int(rng.integers(3))]},min_obs={int(rng.integers(1, 4))}" \
             if strategy == "agenticcache" else None

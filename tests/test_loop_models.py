@@ -151,3 +151,16 @@ def test_the_oracle_budget_counts_its_answers(tmp_path: Path) -> None:
     t = replay(ep, strategy="agenticcache", delay="recorded").totals
     assert t["success_rate"] == 0.0 and t["latency_s"] == pytest.approx(4.0)
     assert replay(ep, strategy="agenticcache", delay="recorded").episodes["budget_exhausted"].to_list() == [True]
+
+
+@pytest.mark.parametrize("bench", ["tdw-mat", "tdw-cook", "tdw-game", "behavior-1k"])
+def test_every_loop_knob_value_replays_every_benchmark(bench: str) -> None:
+    # each knob set alone on top of the trace's loop model (the first version failed here with
+    # coherent + miss=block: a miss's answer arrived after the oracle had woken its agent)
+    from cachesim.strategies.agenticcache import _CHOICES, LOOP_KNOBS
+    root = Path(__file__).resolve().parents[1] / "traces" / bench / "gpt-5"
+    ep = read_episode(sorted(root.glob("*.mcap"))[0])
+    for knob, choices in zip(LOOP_KNOBS, _CHOICES, strict=True):
+        for v in choices:
+            t = replay(ep, strategy=f"agenticcache:{knob}={v}", prefill=root / "train", delay="lognormal").totals
+            assert 0.0 <= t["success_rate"] <= 1.0 and t["decisions"] > 0, (knob, v)

@@ -52,7 +52,8 @@ When a background answer arrives:
   if the agent is still on the queried decision and not running it (textbook: only in place of
   a wrong plan), or, with ``stale="run"``, if it is executable at the agent's current decision;
 * an answer a waiting miss receives about its own decision is that miss's answer: inserted
-  once, neither a confirmation nor a correction.
+  once, neither a confirmation nor a correction (and only inserted if the agent was woken
+  before it arrived, by the oracle).
 
 Re-decisions. A wrong plan changes nothing in the model (the task state stays the pending
 decision's reference state), so the decision after it sees the same inputs that produced it.
@@ -518,9 +519,10 @@ def on_answer(j, q):
     if j.Q[q, Q.TAG] == MISS_Q or (waited and row == j.A[a, A.PENDING]):
         if updates:
             P_insert(j.ps, j.pd, j.pki, j.pkf, a, ss.s[a, X_MISS_CTX], row, ans)
-        _run(j, a, P_context(j.ps, a), ans)
-        if ss.m[M_REQUERY] == REQ_ALWAYS:
-            _back_to_back(j, a)
+        if waited:
+            _run(j, a, P_context(j.ps, a), ans)
+            if ss.m[M_REQUERY] == REQ_ALWAYS:
+                _back_to_back(j, a)
         return
     ctx = j.Q[q, Q.P0]
     running = j.Q[q, Q.P1]
