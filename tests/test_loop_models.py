@@ -164,3 +164,19 @@ def test_every_loop_knob_value_replays_every_benchmark(bench: str) -> None:
         for v in choices:
             t = replay(ep, strategy=f"agenticcache:{knob}={v}", prefill=root / "train", delay="lognormal").totals
             assert 0.0 <= t["success_rate"] <= 1.0 and t["decisions"] > 0, (knob, v)
+
+
+def test_parallel_staleness_follows_the_loop_model(tmp_path: Path) -> None:
+    # held cycles 0, 1, 0 (x, y, z): the textbook rule re-plans at the 6 of 8 decisions where it
+    # changed, COMBO's membership test passes the prefetched reference plan every time
+    from test_engine import cycle
+    ep = write_episode(tmp_path / "p.mcap", {"a": cycle(9)}, benchmark="tdw-cook")
+    assert ep.info.loop == "combo"
+    member = replay(ep, strategy="parallel", delay="recorded").totals
+    state = replay(ep, strategy="parallel:staleness=state", delay="recorded").totals
+    assert member["prefetch_stale"] == 0 and member["llm_calls"] == 9
+    assert state["prefetch_stale"] == 6 and state["llm_calls"] == 9 + 6
+    # COHERENT: a's second action follows its first in the same burst (fresh); b's action comes
+    # after a wait without an oracle call (stale)
+    t = replay(_oracle_episode(tmp_path / "o.mcap"), strategy="parallel", delay="recorded").totals
+    assert t["prefetch_stale"] == 1

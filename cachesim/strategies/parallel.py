@@ -2,10 +2,24 @@
 
 When a plan starts, the agent asks the LLM for the plan after it (the reference plan of the next
 decision), without waiting. At the next decision the prefetched answer is used at once if it
-has arrived and is still valid, or waited for if it is valid but late. It is stale, and the agent
-re-plans with a blocking query, when the task state changed between the two decisions (any of
-``stale_fields`` differs; default: every metadata field but a clock field named ``step``) or an
-environment event aimed at the agent happened in between (``events=False`` ignores events).
+has arrived and is still valid, or waited for if it is valid but late; a stale prefetch makes
+the agent re-plan with a blocking query. When a prefetch is stale is the ``staleness`` rule,
+by default the episode's loop model's (``docs/model.md``, Loop models):
+
+* ``state`` (textbook): the task state changed between the two decisions (any of
+  ``stale_fields``; default: every metadata field but a clock field named ``step``) or an
+  environment event aimed at the agent (or at all agents) happened in between (``events=False``
+  ignores events);
+* ``membership`` (CoELA, COMBO): the prefetched plan is not executable at the decision; the
+  artifact's agents test only that (CoELA also whether it already ran). The prefetch names the
+  reference plan of the decision, which is executable there, so in this model it is never stale
+  and is taken as right, whatever changed in between (the artifact runs a prefetch computed on
+  the previous state if it passes; how often that state made it wrong the traces cannot say);
+* ``switch`` (COHERENT): the agent's next decision is not the next turn the oracle gives it
+  in the same burst (a prefetched robot plan is used only if the oracle picks the same robot at
+  the next step): the decision or the one before it has no oracle call, or a gap lies between
+  them. An episode without oracle calls falls back to ``state``.
+
 Every prefetch costs a full call, used or not, so the strategy spends at least the tokens of
 ``sync``.
 """
@@ -25,6 +39,10 @@ from cachesim.prefill import STEP_FIELD
 from cachesim.strategies.base import STRATEGIES, no_knobs
 
 PREFETCH, REPLAN = 1, 2
+STALENESS = ("state", "membership", "switch")
+LOOP_STALENESS: dict[str, str] = {"textbook": "state", "coela": "membership", "combo": "membership",
+                                  "coherent": "switch"}
+"""The staleness rule of each loop model (``staleness="loop"``)."""
 
 ParallelData = namedtuple("ParallelData", ["stale"])
 ParallelState = namedtuple("ParallelState", ["prefetch"])
@@ -39,6 +57,11 @@ class ParallelConfig:
     default_policy: ClassVar[str | None] = None
     stale_fields: tuple[str, ...] | None = None
     events: bool = True
+    staleness: str = "loop"
+
+    def __post_init__(self) -> None:
+        if self.staleness != "loop" and self.staleness not in STALENESS:
+            raise ConfigError(f"parallel strategy: staleness must be 'loop' or one of {STALENESS}; got {self.staleness!r}")
 
 
 def prepare(data, cfg: ParallelConfig) -> ParallelData:
@@ -49,15 +72,25 @@ def prepare(data, cfg: ParallelConfig) -> ParallelData:
     for f in fields:
         if f not in names:
             raise ConfigError(f"parallel strategy: stale field {f!r} is not recorded (fields: {', '.join(names) or 'none'})")
+    rule = cfg.staleness if cfg.staleness != "loop" else LOOP_STALENESS[data.info.loop]
+    oracle = np.asarray([o[0] > 0 for o in data.oracle] if data.oracle else [False] * data.n_rows, dtype=bool)
+    if rule == "switch" and not oracle.any():
+        rule = "state"
     idx = [names.index(f) for f in fields]
     n = data.n_rows
     stale = np.zeros(n, dtype=np.int64)
     if n > 1:
         agent = np.asarray(data.agent_of, dtype=np.int64)
         same = agent[1:] == agent[:-1]
-        changed = (data.meta[1:, idx] != data.meta[:-1, idx]).any(axis=1) if idx else np.zeros(n - 1, dtype=bool)
-        if cfg.events:
-            changed = changed | np.asarray(data.event_after[:-1], dtype=bool)
+        if rule == "state":
+            changed = (data.meta[1:, idx] != data.meta[:-1, idx]).any(axis=1) if idx else np.zeros(n - 1, dtype=bool)
+            if cfg.events:
+                changed = changed | np.asarray(data.event_after[:-1], dtype=bool)
+        elif rule == "membership":
+            changed = np.zeros(n - 1, dtype=bool)
+        else:
+            gap = np.asarray(data.gap[1:], dtype=np.int64) > 0
+            changed = ~oracle[1:] | ~oracle[:-1] | gap
         stale[1:] = same & changed
     return ParallelData(stale)
 
