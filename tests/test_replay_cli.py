@@ -96,11 +96,13 @@ def _tdw_mat_like(tmp_path: Path) -> tuple[list, list]:
 def test_the_papers_direction_on_tdw_mat_like_episodes(tmp_path: Path) -> None:
     evals, train = _tdw_mat_like(tmp_path)
     t = {s: replay(evals, strategy=s, prefill=train if s == "agenticcache" else None, delay="lognormal").totals
-         for s in ("sync", "parallel", "agenticcache")}
+         for s in ("sync", "parallel", "parallel:staleness=state", "agenticcache")}
     tokens = {s: v["input_tokens"] + v["output_tokens"] for s, v in t.items()}
     assert t["agenticcache"]["latency_s"] < t["sync"]["latency_s"]
     assert tokens["agenticcache"] < tokens["sync"]
-    assert tokens["parallel"] > tokens["sync"]
+    # every prefetch is a full call: CoELA's membership test re-plans none, the state rule some
+    assert tokens["parallel"] == tokens["sync"] < tokens["parallel:staleness=state"]
+    assert t["parallel"]["latency_s"] < t["sync"]["latency_s"]
     assert t["sync"]["success_rate"] == pytest.approx(t["sync"]["reference_success_rate"])
 
 
