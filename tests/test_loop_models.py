@@ -28,7 +28,7 @@ def test_a_waiting_miss_lets_the_environment_run_while_another_agent_acts(tmp_pa
     steps = 20 + 4
     got = {}
     for miss in ("wait", "block"):
-        r = replay(ep, strategy=f"agenticcache:loop=combo,miss={miss}", delay="recorded")
+        r = replay(ep, strategy=f"agenticcache:loop=combo,miss={miss},all_wait=first", delay="recorded")
         got[miss] = r
         assert r.totals["steps"] == steps
         assert r.totals["success_rate"] == 1.0
@@ -180,3 +180,16 @@ def test_parallel_staleness_follows_the_loop_model(tmp_path: Path) -> None:
     # after a wait without an oracle call (stale)
     t = replay(_oracle_episode(tmp_path / "o.mcap"), strategy="parallel", delay="recorded").totals
     assert t["prefetch_stale"] == 1
+
+
+def test_combos_all_wait_step_waits_for_every_call_and_costs_a_step(tmp_path: Path) -> None:
+    # both agents miss at step 0 (cold caches) and wait, a for 5 s, b for 8 s. first: a acts at
+    # 5 s (steps 0-2, done at 7 s), b at 8 s from step 2 (done at 10 s, step 4). every: a waits on
+    # for b; at 8 s both are released one step later (the all-wait step): steps 1-3, 11 s.
+    plans = {"a": [("x", 2, {"held": 0}, 1, 5.0, 100, 10)], "b": [("y", 2, {"held": 0}, 1, 8.0, 100, 10)]}
+    ep = write_episode(tmp_path / "w.mcap", plans, benchmark="tdw-cook")
+    first = replay(ep, strategy="agenticcache:all_wait=first", delay="recorded").totals
+    every = replay(ep, strategy="agenticcache", delay="recorded").totals
+    assert (first["latency_s"], first["steps"]) == (pytest.approx(10.0), 4)
+    assert (every["latency_s"], every["steps"]) == (pytest.approx(11.0), 3)
+    assert every["llm_calls"] == first["llm_calls"] == 2 and every["success_rate"] == 1.0

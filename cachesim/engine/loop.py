@@ -363,16 +363,17 @@ def unblock(j, a):
     update_running(j)
 
 
-def wake(j, a):
+def wake(j, a, after):
     """End agent ``a``'s wait (a :func:`park`, or a wait for a query, whose answer then comes to
-    the strategy without waking it) and let it decide at the next step boundary."""
+    the strategy without waking it) and let it decide ``after`` steps from the next step
+    boundary."""
     if j.A[a, A.STATUS] != BLOCKED:
         return
     q = j.A[a, A.BLOCK_Q]
     unblock(j, a)
     if q >= 0:
         j.Q[q, Q.BLOCKING] = 0
-    push_step(j, step_now(j), 1, a, IDLE_END, j.A[a, A.VER])
+    push_step(j, step_now(j) + after, 1, a, IDLE_END, j.A[a, A.VER])
 
 
 def stop(j):

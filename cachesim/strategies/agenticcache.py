@@ -3,7 +3,7 @@
 How the agent's loop runs around the cache is the **loop model** (``loop``; default: the one
 the trace names, ``docs/model.md``, Loop models): ``textbook`` is the paper's text, ``coela``,
 ``combo`` and ``coherent`` the artifact's TDW-MAT, TDW-COOK/GAME and BEHAVIOR-1K agents
-(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for seven knobs, each of
+(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for eight knobs, each of
 which may be set on its own:
 
 * ``fallback``: after a lookup finds nothing, ``unfiltered`` looks again ignoring the state
@@ -37,6 +37,10 @@ which may be set on its own:
   the agent holding the latest instruction queries its own LLM (about its own part of a
   decision's calls); another agent that misses waits until the oracle addresses it. ``none``: no
   oracle.
+* ``all_wait``: when every agent waits for its query (``miss="wait"``), ``first``: the first
+  answer lets its agent act at once (COHERENT sleeps until any result); ``every``: the agents
+  wait until every one of those queries has answered, and then lose one step, the all-wait step
+  COMBO still takes (``MECHANICS.md`` 2.5).
 
 Decision: a kept answer (``apply="next"``) runs first, if still executable. Otherwise the policy
 predicts from the agent's context and the pending decision's state. A prediction is a hit and
@@ -138,27 +142,29 @@ STALES = ("drop", "run")
 APPLIES = ("replace", "next")
 REQUERIES = ("after_plan", "alternate", "always")
 ORACLES = ("none", "chains")
+ALL_WAITS = ("first", "every")
 MISS_BLOCK, MISS_RANDOM, MISS_WAIT = range(3)
 UPD_PERIODIC, UPD_BACK_TO_BACK = range(2)
 STALE_DROP, STALE_RUN = range(2)
 APPLY_REPLACE, APPLY_NEXT = range(2)
 REQ_AFTER_PLAN, REQ_ALTERNATE, REQ_ALWAYS = range(3)
 ORACLE_NONE, ORACLE_CHAINS = range(2)
-LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery", "oracle")
+ALLWAIT_FIRST, ALLWAIT_EVERY = range(2)
+LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery", "oracle", "all_wait")
 LOOP_DEFAULTS: dict[str, tuple[str, ...]] = {
-    "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan", "none"),
-    "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan", "none"),
-    "combo": ("none", "wait", "back_to_back", "run", "next", "alternate", "none"),
-    "coherent": ("none", "wait", "back_to_back", "run", "next", "always", "chains"),
+    "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan", "none", "first"),
+    "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan", "none", "first"),
+    "combo": ("none", "wait", "back_to_back", "run", "next", "alternate", "none", "every"),
+    "coherent": ("none", "wait", "back_to_back", "run", "next", "always", "chains", "first"),
 }
 """Each loop model's values of :data:`LOOP_KNOBS` (``docs/model.md``, Loop models)."""
-_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES, ORACLES)
+_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES, ORACLES, ALL_WAITS)
 N_M = len(LOOP_KNOBS)
 (K_UPDATES, K_REPLACEMENT, K_PERIOD, K_CONFIRM_SUPP, K_CORRECT_SUPP, K_REUSE, K_EXECUTED_CTX,
  K_EXCLUDE, K_MODES) = range(9)
 """``ski[K_MODES + i]``: the value of ``LOOP_KNOBS[i]`` (-1: the episode's loop model's), then
 ``ski[K_MODES + N_M + N_M * m + i]``: loop model ``m``'s."""
-M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY, M_ORACLE = range(7)
+M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY, M_ORACLE, M_ALL_WAIT = range(8)
 K_CHAIN_MAX = K_MODES + N_M * (1 + len(LOOP_MODELS))
 F_PERIOD_FACTOR = 0
 ORACLE_Q = 3
@@ -174,9 +180,11 @@ CacheState = namedtuple("CacheState", ["s", "m", "o"])
 """Per agent ``s[a, ...]``: the columns below; ``m[M_*]``: the job's resolved loop knobs; ``o``:
 the oracle's state."""
 (X_CTX_USED, X_INFLIGHT, X_CONFIRMED, X_CORRECTED_ROW, X_MISS_CTX, X_FORCED, X_TRIED_ROW, X_TRIED, X_PERIOD,
- X_KEPT, X_SUPPRESS, N_X) = range(12)
-"""``X_FORCED``: a plan to run when the agent's undo ends; ``X_KEPT``: an answer kept for the next
-decision (``apply="next"``); ``X_SUPPRESS``: no back-to-back query until the next decision."""
+ X_KEPT, X_SUPPRESS, X_HELD, N_X) = range(13)
+"""``X_FORCED``: a plan to run at the agent's next decision without deciding (after an undo, or an
+all-wait hold); ``X_KEPT``: an answer kept for the next decision (``apply="next"``);
+``X_SUPPRESS``: no back-to-back query until the next decision; ``X_HELD``: held by the all-wait
+rule."""
 
 
 @STRATEGIES.register("agenticcache")
@@ -203,6 +211,7 @@ class AgenticCacheStrategyConfig:
     apply: str = "loop"
     requery: str = "loop"
     oracle: str = "loop"
+    all_wait: str = "loop"
     chain_max: int = 5
 
     def __post_init__(self) -> None:
@@ -373,7 +382,7 @@ def _oracle_answer(j, q):
     first = o[O_ANSWERS] == 1
     for b in range(j.A.shape[0]):
         if (b == a or first) and j.A[b, A.STATUS] == BLOCKED:
-            wake(j, b)
+            wake(j, b, 0)
     _ask_oracle(j)
 
 
@@ -519,7 +528,7 @@ def on_answer(j, q):
     if j.Q[q, Q.TAG] == MISS_Q or (waited and row == j.A[a, A.PENDING]):
         if updates:
             P_insert(j.ps, j.pd, j.pki, j.pkf, a, ss.s[a, X_MISS_CTX], row, ans)
-        if waited:
+        if waited and not _all_wait(j, a, ans):
             _run(j, a, P_context(j.ps, a), ans)
             if ss.m[M_REQUERY] == REQ_ALWAYS:
                 _back_to_back(j, a)
@@ -547,16 +556,40 @@ def on_answer(j, q):
             if req == REQ_ALTERNATE:
                 ss.s[a, X_SUPPRESS] = 1
             _apply(j, a, ans)
-    if j.A[a, A.STATUS] == BLOCKED and j.A[a, A.BLOCK_Q] == -1:
-        wake(j, a)
+    if j.A[a, A.STATUS] == BLOCKED and j.A[a, A.BLOCK_Q] == -1 and not ss.s[a, X_HELD]:
+        wake(j, a, 0)
         return
     if waited and j.A[a, A.STATUS] == ACTIVE and j.A[a, A.PTYPE] == -1:
         r = j.A[a, A.PENDING]
         if ss.m[M_STALE] == STALE_RUN and _executable(j, r, ans) and not executed_since(j, a, j.Q[q, Q.P2], ans):
             ss.s[a, X_KEPT] = ans
-        on_decision(j, a)
+        if not _all_wait(j, a, -1):
+            on_decision(j, a)
         return
     _back_to_back(j, a)
+
+
+def _all_wait(j, a, forced):
+    """With ``all_wait="every"``, when the answer that woke ``a`` ends a pause in which every
+    agent waited: ``a`` waits on (its plan ``forced`` kept) while another agent still waits for a
+    query; the last answer releases them all one step later (the all-wait step). Returns whether
+    ``a``'s next plan was deferred."""
+    ss = j.ss
+    if ss.m[M_ALL_WAIT] != ALLWAIT_EVERY or j.S[S.N_ACTIVE] != 1:
+        return False
+    if forced >= 0:
+        ss.s[a, X_FORCED] = forced
+    for b in range(j.A.shape[0]):
+        if b != a and j.A[b, A.STATUS] == BLOCKED and j.A[b, A.BLOCK_Q] >= 0:
+            ss.s[a, X_HELD] = 1
+            park(j, a)
+            return True
+    for b in range(j.A.shape[0]):
+        if ss.s[b, X_HELD]:
+            ss.s[b, X_HELD] = 0
+            wake(j, b, 1)
+    idle(j, a, 1, False)
+    return True
 
 
 def on_plan_end(j, a, right):
