@@ -29,7 +29,8 @@ LATE: dict[str, tuple[str, str]] = {
 }
 """Late-bound name -> (plug-in kind, hook name in its module)."""
 
-ENGINE_MODULES = ("cachesim.engine.layout", "cachesim.draws", "cachesim.engine.heap", "cachesim.engine.loop")
+ENGINE_MODULES = ("cachesim.engine.layout", "cachesim.draws", "cachesim.engine.heap", "cachesim.engine.loop",
+                  "cachesim.engine.refs", "cachesim.episode_data")
 
 
 def jit_disabled() -> bool:
@@ -127,11 +128,11 @@ def kernel(strategy: str, policy: str, delay: str, *, compiled: bool = True,
         return hit
     hooks = {"S": importlib.import_module(strategy), "P": importlib.import_module(policy),
              "D": importlib.import_module(delay)}
-    from cachesim.engine import loop
+    from cachesim.engine import loop, refs
 
     extra = dict(extra or {})
     if not compiled:
-        extra[loop.__name__] = {**extra.get(loop.__name__, {}), "Job": loop.PyJob}
+        extra[loop.__name__] = {**extra.get(loop.__name__, {}), "Job": loop.PyJob, **refs.PLAIN}
     linker = _Linker(hooks, compiled, extra)
     fn = linker.function(loop.run_lanes)
     linker.fill()

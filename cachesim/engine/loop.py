@@ -62,6 +62,7 @@ from cachesim.engine.layout import (
     Q,
     S,
 )
+from cachesim.engine.refs import EpRef
 from cachesim.episode_data import EP_BUDGET, EP_SPS, R
 
 S_alloc = S_begin = S_on_decision = S_on_answer = S_on_timer = S_on_plan_end = None
@@ -578,7 +579,9 @@ def run_lanes(ep, sd, pd, EKI, SKI, SKF, PKI, PKF, DKI, DKF, U, Z, seed_of, HINT
     """Replay one episode once per lane: lane ``l`` has engine knobs ``EKI[l]``, strategy,
     policy and delay knobs ``SKI[l]``/``SKF[l]``..., draws ``U[seed_of[l]]``/``Z[seed_of[l]]``
     and buffer capacities ``HINT[l]``. Writes each lane's scalars, counters (``ENTRIES``: the
-    cache size at the end) and logs into ``OUT_*[l]``."""
+    cache size at the end) and logs into ``OUT_*[l]``. The episode is held by reference
+    (:mod:`.refs`)."""
+    ep = EpRef(ep.R, ep.TOK, ep.AG, ep.TD_OFF, ep.TD_VAL, ep.CALL_LAT, ep.OUTPC, ep.I, ep.F)
     for lane in range(EKI.shape[0]):
         j = new_job(ep, EKI[lane], HINT[lane], U[seed_of[lane]], Z[seed_of[lane]], sd, SKI[lane], SKF[lane],
                     pd, PKI[lane], PKF[lane], DKI[lane], DKF[lane])
