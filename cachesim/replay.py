@@ -24,7 +24,7 @@ import numpy as np
 import polars as pl
 
 from cachesim.delay import delay_config
-from cachesim.engine import EngineConfig, JobResult, Lane, replay_lanes
+from cachesim.engine import EngineConfig, JobResult, Lane, LaneSet, replay_lanes
 from cachesim.episode_data import EpisodeData
 from cachesim.errors import ConfigError
 from cachesim.metrics import Metrics, accuracy_over_steps
@@ -204,9 +204,10 @@ def replay_many(episodes: EpisodesLike, lanes: list[Lane], *, prices: PriceTable
     kernel once for all lanes, and each lane's result is the one :func:`replay` gives alone."""
     eps = episodes_of(episodes)
     table = prices or PriceTable.default()
+    ls = LaneSet(lanes, jit=jit)
     per_lane: list[list[JobResult]] = [[] for _ in lanes]
     for ep in eps:
-        for k, r in enumerate(replay_lanes(episode_data(ep), lanes, jit=jit)):
+        for k, r in enumerate(replay_lanes(episode_data(ep), ls)):
             per_lane[k].append(r)
     return [result_of(lane, rs, table) for lane, rs in zip(lanes, per_lane, strict=True)]
 

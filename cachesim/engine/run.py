@@ -183,54 +183,130 @@ _PLANS_KEPT = 8
 """Prepared calls an episode keeps (the most recent lane sets)."""
 
 
-def replay_lanes(data: EpisodeData, lanes: Sequence[Lane], *, jit: bool | None = None) -> list[JobResult]:
+@dataclass(frozen=True)
+class _Static:
+    """What a lane's kernel call depends on that no episode changes."""
+
+    smod: Any
+    pmod: Any
+    dmod: Any
+    uses: bool
+    extra: dict[str, dict[str, Any]]
+    compiled: bool
+    skey: Any
+    pkey: Any
+    draft: Any
+
+
+_NO_DRAFT = object()
+
+
+def _static(lane: Lane, use_jit: bool) -> _Static:
+    uses = getattr(lane.strategy, "uses_policy", False)
+    extra = _scoring_extra(lane.policy) if uses else {}
+    return _Static(_module(lane.strategy, "strategy"),
+                   _module(lane.policy, "policy") if uses else importlib.import_module(NO_POLICY),
+                   _module(lane.delay, "delay model"), uses, extra, use_jit and not extra,
+                   _structural(lane.strategy), _structural(lane.policy) if uses else None,
+                   getattr(lane.strategy, "draft_model", _NO_DRAFT))
+
+
+class LaneSet:
+    """Lanes resolved once for all the episodes they replay (:func:`replay_lanes` takes one in
+    place of a list of lanes): each lane's hook modules and structural keys, and the packed
+    knobs and kernel of each group of lanes, none of which depends on the episode."""
+
+    def __init__(self, lanes: Sequence[Lane], *, jit: bool | None = None) -> None:
+        self.lanes = list(lanes)
+        self.use_jit = jit if jit is not None else not jit_disabled()
+        self.key = ("plan", self.use_jit, tuple(_lane_key(ln) for ln in self.lanes))
+        self.static = [_static(ln, self.use_jit) for ln in self.lanes]
+        self._packed: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
+
+    def __len__(self) -> int:
+        return len(self.lanes)
+
+    def packed(self, g: _Group) -> tuple[np.ndarray, ...]:
+        """Engine, strategy and policy knobs of the lanes of ``g``, stacked (once per group)."""
+        hit = self._packed.get(tuple(g.lanes))
+        if hit is not None:
+            return hit
+        ls = [self.lanes[i] for i in g.lanes]
+        eki = np.array([[ln.engine.blocking == "world", ln.engine.undo_steps, ln.engine.record_events,
+                         ln.engine.max_events, bool(getattr(ln.strategy, "serial_calls", False)),
+                         ln.engine.skip_unproductive] for ln in ls],
+                       dtype=np.int64)
+        sk = [_pack(g.smod, ln.strategy) for ln in ls]
+        pk = [_pack(g.pmod, ln.policy) for ln in ls] if g.pmod.__name__ != NO_POLICY else [_pack(g.pmod, None)] * len(ls)
+        out = self._packed[tuple(g.lanes)] = (
+            eki, _stack([k[0] for k in sk], np.int64), _stack([k[1] for k in sk], np.float64),
+            _stack([k[0] for k in pk], np.int64), _stack([k[1] for k in pk], np.float64))
+        return out
+
+
+def replay_lanes(data: EpisodeData, lanes: Sequence[Lane] | LaneSet, *, jit: bool | None = None) -> list[JobResult]:
     """Replay ``data`` once per lane (see the module docstring). ``jit=False`` runs the kernel
     as plain Python (as ``CACHESIM_JIT=0`` does); a policy with a Python scoring function always
     does. The prepared inputs of a lane set are kept with the episode, so replaying it again
-    (the same configurations, as a user or a benchmark does) only runs the kernel."""
-    use_jit = jit if jit is not None else not jit_disabled()
-    key = ("plan", use_jit, tuple(_lane_key(ln) for ln in lanes))
+    (the same configurations, as a user or a benchmark does) only runs the kernel. Replaying
+    many episodes with the same lanes, give them as one :class:`LaneSet` (``jit`` is then the
+    lane set's)."""
+    ls = lanes if isinstance(lanes, LaneSet) else LaneSet(lanes, jit=jit)
     plans = data._views.setdefault("plans", {})
-    calls = plans.get(key)
+    calls = plans.get(ls.key)
     if calls is None:
         if len(plans) >= _PLANS_KEPT:
             plans.pop(next(iter(plans)))
-        calls = plans[key] = [_prepare(data, lanes, g) for g in _groups(data, lanes, use_jit)]
-    out: list[JobResult | None] = [None] * len(lanes)
+        calls = plans[ls.key] = [_prepare(data, ls, g) for g in _groups(data, ls)]
+    out: list[JobResult | None] = [None] * len(ls)
     for call in calls:
         call.run(out)
     return out  # type: ignore[return-value]
 
 
-def _groups(data: EpisodeData, lanes: Sequence[Lane], use_jit: bool) -> list[_Group]:
+def _groups(data: EpisodeData, ls: LaneSet) -> list[_Group]:
     """The lanes that can share a kernel call, with the prepared arrays they share."""
     groups: dict[Any, _Group] = {}
-    for i, lane in enumerate(lanes):
-        smod = _module(lane.strategy, "strategy")
-        uses = getattr(lane.strategy, "uses_policy", False)
-        pmod = _module(lane.policy, "policy") if uses else importlib.import_module(NO_POLICY)
-        dmod = _module(lane.delay, "delay model")
+    for i, (lane, st) in enumerate(zip(ls.lanes, ls.static, strict=True)):
+        smod, pmod = st.smod, st.pmod
         target = lane.target_model or data.planner_model
-        draft = getattr(lane.strategy, "draft_model", target)
-        models = (target, draft)
-        extra = _scoring_extra(lane.policy) if uses else {}
-        compiled = use_jit and not extra
-        skey = _structural(lane.strategy)
-        pkey = _structural(lane.policy) if uses else None
-        key = (smod.__name__, pmod.__name__, dmod.__name__, skey, pkey, id(lane.warm) if uses else None, models,
-               compiled, tuple(id(f) for m in extra.values() for f in m.values()))
+        models = (target, target if st.draft is _NO_DRAFT else st.draft)
+        sd = _memo(data, ("sd", smod.__name__, st.skey),
+                   lambda s=smod, c=lane.strategy: _intern(data, s.__name__, s.prepare(data, c)))
+        key = (smod.__name__, pmod.__name__, st.dmod.__name__, id(sd), st.pkey, id(lane.warm) if st.uses else None,
+               models, st.compiled, tuple(id(f) for m in st.extra.values() for f in m.values()))
         g = groups.get(key)
         if g is None:
-            sd = _memo(data, ("sd", smod.__name__, skey), lambda s=smod, c=lane.strategy: s.prepare(data, c))
-            if uses:
+            if st.uses:
                 warm = lane.warm
-                pd = _memo(data, ("pd", pmod.__name__, pkey, id(warm)),
+                pd = _memo(data, ("pd", pmod.__name__, st.pkey, id(warm)),
                            lambda p=pmod, c=lane.policy, w=warm: (w, p.prepare(data, w, c)))[1]
             else:
                 pd = _memo(data, ("pd", NO_POLICY), lambda p=pmod: p.prepare(data, None, None))
-            g = groups[key] = _Group([], smod, pmod, dmod, sd, pd, models, compiled, extra)
+            g = groups[key] = _Group([], smod, pmod, st.dmod, sd, pd, models, st.compiled, st.extra)
         g.lanes.append(i)
     return list(groups.values())
+
+
+def _content(v: Any) -> Any:
+    """A key equal for two prepared values exactly when the kernel cannot tell them apart:
+    arrays by dtype, shape and bytes, floats by their bits, other values by identity."""
+    if isinstance(v, np.ndarray):
+        return ("a", v.dtype.str, v.shape, v.tobytes())
+    if isinstance(v, tuple):
+        return (type(v), tuple(_content(x) for x in v))
+    if isinstance(v, bool | int | str):
+        return (type(v), v)
+    if isinstance(v, float):
+        return ("f", np.float64(v).tobytes())
+    return ("id", id(v))
+
+
+def _intern(data: EpisodeData, module: str, value: Any) -> Any:
+    """``value`` (a strategy's prepared arrays), or an equal one prepared before for this episode:
+    configurations whose prepared arrays are equal share a kernel call (a strategy whose
+    ``prepare`` ignores its knobs need not declare them non-structural)."""
+    return _memo(data, ("interned", module, _content(value)), lambda: value)
 
 
 def _initial_hint(data: EpisodeData) -> np.ndarray:
@@ -255,6 +331,10 @@ _ERRORS = {
 }
 
 
+_EV_PL = [L.H.EVENTS, L.H.PLANS]
+_ERR, _N_EV, _N_PL, _E_NEED, _E_OK = int(L.S.ERR), int(L.S.N_EV), int(L.S.N_PL), int(L.E_NEED), int(L.E_OK)
+
+
 @dataclass
 class _Call:
     """One kernel call prepared: the kernel, the episode's arrays, each lane's packed knobs,
@@ -276,36 +356,43 @@ class _Call:
 
     def run(self, out: list[JobResult | None]) -> None:
         data, g = self.data, self.g
-        eid = data.info.episode_id
-        todo = np.arange(len(g.lanes))
-        while todo.size:
-            full = todo.size == len(g.lanes)
-            h = self.hint if full else self.hint[todo]
-            cap_ev = int(h[:, L.H.EVENTS].max()) if self.record else 0
-            cap_pl = int(h[:, L.H.PLANS].max()) if self.record else 0
-            n = todo.size
+        n_lanes = len(g.lanes)
+        todo = None
+        while True:
+            h = self.hint if todo is None else self.hint[todo]
+            n = n_lanes if todo is None else todo.size
+            if self.record:
+                cap_ev, cap_pl = (int(x) for x in h[:, _EV_PL].max(axis=0))
+            else:
+                cap_ev = cap_pl = 0
             OUT_S = np.zeros((n, L.N_S), dtype=np.int64)
             OUT_C = np.zeros((n, data.n_agents, L.N_C), dtype=np.int64)
             OUT_EV = np.zeros((n, cap_ev, L.EV_COLS), dtype=np.int64)
             OUT_PL = np.zeros((n, cap_pl, L.PL_COLS), dtype=np.int64)
-            args = self.args if full else tuple(x[todo] for x in self.args)
-            self.fn(self.ep, g.sd, g.pd, *args, self.U, self.Z, self.seed_of if full else self.seed_of[todo], h,
-                    OUT_S, OUT_C, OUT_EV, OUT_PL)
+            args = self.args if todo is None else tuple(x[todo] for x in self.args)
+            self.fn(self.ep, g.sd, g.pd, *args, self.U, self.Z, self.seed_of if todo is None else self.seed_of[todo],
+                    h, OUT_S, OUT_C, OUT_EV, OUT_PL)
+            lanes = range(n) if todo is None else todo.tolist()
+            errs = OUT_S[:, _ERR].tolist()
+            n_ev = OUT_S[:, _N_EV].tolist()
+            n_pl = OUT_S[:, _N_PL].tolist()
             again = []
-            for k, i in enumerate(todo.tolist()):
-                err = OUT_S[k, L.S.ERR]
-                if err == L.E_NEED:
+            for k, i in enumerate(lanes):
+                err = errs[k]
+                if err == _E_NEED:
                     again.append(i)
                     continue
-                if err != L.E_OK:
-                    raise CachesimError(f"episode {eid!r}: " + _ERRORS[err].format(v=int(OUT_S[k, L.S.ERRV])))
-                out[g.lanes[i]] = JobResult(data, OUT_S[k], OUT_C[k], OUT_EV[k, :OUT_S[k, L.S.N_EV]],
-                                            OUT_PL[k, :OUT_S[k, L.S.N_PL]], g.models, self.entry_bytes)
+                if err != _E_OK:
+                    raise CachesimError(f"episode {data.info.episode_id!r}: "
+                                        + _ERRORS[err].format(v=int(OUT_S[k, L.S.ERRV])))
+                out[g.lanes[i]] = JobResult(data, OUT_S[k], OUT_C[k], OUT_EV[k, :n_ev[k]], OUT_PL[k, :n_pl[k]],
+                                            g.models, self.entry_bytes)
+            if not again:
+                return
             todo = np.array(again, dtype=np.int64)
-            if todo.size:
-                self.hint[todo] *= 2
-                self.n_draws *= 2
-                self._draw()
+            self.hint[todo] *= 2
+            self.n_draws *= 2
+            self._draw()
 
     def _draw(self) -> None:
         bufs = [draws(s, self.data.info.episode_id, self.n_draws) for s in self.seeds]
@@ -313,25 +400,18 @@ class _Call:
         self.Z = np.stack([b[1][:self.n_draws] for b in bufs])
 
 
-def _prepare(data: EpisodeData, lanes: Sequence[Lane], g: _Group) -> _Call:
+def _prepare(data: EpisodeData, lanes: LaneSet, g: _Group) -> _Call:
     fn = kernel(g.smod.__name__, g.pmod.__name__, g.dmod.__name__, compiled=g.compiled, extra=g.extra)
-    ls = [lanes[i] for i in g.lanes]
-    eki = np.array([[ln.engine.blocking == "world", ln.engine.undo_steps, ln.engine.record_events,
-                     ln.engine.max_events, bool(getattr(ln.strategy, "serial_calls", False)),
-                     ln.engine.skip_unproductive] for ln in ls],
-                   dtype=np.int64)
-    sk = [_pack(g.smod, ln.strategy) for ln in ls]
-    pk = [_pack(g.pmod, ln.policy) for ln in ls] if g.pmod.__name__ != NO_POLICY else [_pack(g.pmod, None)] * len(ls)
+    ls = [lanes.lanes[i] for i in g.lanes]
     dk = [_memo(data, ("dk", g.dmod.__name__, ln.delay, g.models), lambda c=ln.delay: g.dmod.pack(c, data, g.models))
           for ln in ls]
-    args = (eki, _stack([k[0] for k in sk], np.int64), _stack([k[1] for k in sk], np.float64),
-            _stack([k[0] for k in pk], np.int64), _stack([k[1] for k in pk], np.float64),
-            _stack([k[0] for k in dk], np.int64), _stack([k[1] for k in dk], np.float64))
+    packed = lanes.packed(g)
+    args = (*packed, _stack([k[0] for k in dk], np.int64), _stack([k[1] for k in dk], np.float64))
     seeds = sorted({ln.seed for ln in ls})
     slot = {s: k for k, s in enumerate(seeds)}
     call = _Call(data, fn, kernel_episode(data, g.models), g, seeds, args,
                  np.tile(_initial_hint(data), (len(ls), 1)), 4 * data.n_rows + 64, np.zeros(0), np.zeros(0),
-                 np.array([slot[ln.seed] for ln in ls], dtype=np.int64), bool(eki[:, L.E.RECORD].any()),
+                 np.array([slot[ln.seed] for ln in ls], dtype=np.int64), bool(packed[0][:, L.E.RECORD].any()),
                  g.pmod.entry_bytes(g.pd))
     call._draw()
     return call
