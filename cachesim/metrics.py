@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -68,20 +69,34 @@ class Metrics:
         ep_of = np.repeat(np.arange(len(self.results)), n_ag)
         self.ep_of = ep_of
         rate: dict[str, tuple[float, float]] = {}
+        per_m: dict[tuple[str, str], tuple[float, float, float, float]] = {}
+        rates = np.zeros((len(self.results), 4), dtype=np.float64)
+        for i, r in enumerate(self.results):
+            p = per_m.get(r.models)
+            if p is None:
+                for name in r.models:
+                    if name not in rate:
+                        rate[name] = (prices.cost_usd(name, 1_000_000, 0), prices.cost_usd(name, 0, 1_000_000))
+                p = per_m[r.models] = (*rate[r.models[0]], *rate[r.models[1]])
+            rates[i] = p
+        rates = rates[ep_of]
         cost = np.zeros(c.shape[0], dtype=np.float64)
-        start = 0
-        for r, n in zip(self.results, n_ag, strict=True):
-            for m, name in enumerate(r.models):
-                p = rate.get(name)
-                if p is None:
-                    p = rate[name] = (prices.cost_usd(name, 1_000_000, 0), prices.cost_usd(name, 0, 1_000_000))
-                cc = c[start:start + n]
-                cost[start:start + n] += (cc[:, C.IN_TOK_TARGET + 2 * m] * p[0] + cc[:, C.OUT_TOK_TARGET + 2 * m] * p[1]) / 1e6
-            start += n
-        steps_ep = np.array([max(int(r.s[S.END_STEP]), 0) for r in self.results], dtype=np.int64)
-        eb = np.array([r.entry_bytes for r in self.results], dtype=np.int64)
-        ref_dec = np.concatenate([np.asarray(r.data.agent_hi) - np.asarray(r.data.agent_lo) for r in self.results]) \
-            if self.results else np.zeros(0, dtype=np.int64)
+        for m in range(2):
+            cost += (c[:, C.IN_TOK_TARGET + 2 * m] * rates[:, 2 * m] + c[:, C.OUT_TOK_TARGET + 2 * m] * rates[:, 2 * m + 1]) / 1e6
+        self._c = c
+        self._cost = cost
+        self._steps_ep = np.array([max(int(r.s[S.END_STEP]), 0) for r in self.results], dtype=np.int64)
+        self._eb = np.array([r.entry_bytes for r in self.results], dtype=np.int64)
+        self._ref_dec = np.concatenate([np.asarray(r.data.agent_hi) - np.asarray(r.data.agent_lo)
+                                        for r in self.results]) if self.results else np.zeros(0, dtype=np.int64)
+        self.episode = self._episode_columns(n_ag)
+        self.totals = _aggregate(self.episode, len(self.results), self._sums)
+
+    @cached_property
+    def agent(self) -> dict[str, Any]:
+        """One row per episode and agent (built when first read: totals and episode columns
+        come from the counters directly)."""
+        c, ep_of, eb = self._c, self.ep_of, self._eb
         hits = c[:, C.RIGHT] + c[:, C.WRONG]
         a: dict[str, Any] = {
             "episode": ep_of.astype(np.int64),
@@ -96,13 +111,13 @@ class Metrics:
             "llm_calls": c[:, C.CALLS],
             "input_tokens": c[:, C.IN_TOK_TARGET] + c[:, C.IN_TOK_DRAFT],
             "output_tokens": c[:, C.OUT_TOK_TARGET] + c[:, C.OUT_TOK_DRAFT],
-            "cost_usd": cost,
+            "cost_usd": self._cost,
             "right_steps": c[:, C.RIGHT_STEPS],
             "wasted_steps": c[:, C.WRONG_STEPS],
             "undo_steps": c[:, C.UNDO_STEPS],
-            "accuracy": _div((c[:, C.RIGHT_STEPS] - c[:, C.WRONG_STEPS]).astype(np.float64), steps_ep[ep_of]),
+            "accuracy": _div((c[:, C.RIGHT_STEPS] - c[:, C.WRONG_STEPS]).astype(np.float64), self._steps_ep[ep_of]),
             "subgoals": c[:, C.SUBGOALS],
-            "reference_decisions": ref_dec,
+            "reference_decisions": self._ref_dec,
             "reference_done": c[:, C.ROWS_DONE],
             "cache_entries": c[:, C.ENTRIES],
             "cache_entries_max": c[:, C.ENTRIES_MAX],
@@ -111,29 +126,58 @@ class Metrics:
         }
         for k, col in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
             a[k] = c[:, col]
-        self.agent = a
-        self.episode = self._episode_columns(a, steps_ep, n_ag)
-        self.totals = _aggregate(self.episode, len(self.results), self._sums)
+        return a
 
-    def _episode_columns(self, a: dict[str, Any], steps: np.ndarray, n_ag: list[int]) -> dict[str, Any]:
+    def _episode_columns(self, n_ag: list[int]) -> dict[str, Any]:
+        """The per-episode sums of the agent columns, from one sum of the counters per episode
+        (integers: exact in any order) and the float columns summed as before."""
         n = len(self.results)
-
+        c, ep_of = self._c, self.ep_of
+        steps = self._steps_ep
         starts = np.concatenate([[0], np.cumsum(n_ag)[:-1]]).astype(np.int64) if n else np.zeros(0, np.int64)
         int_keys = ("decisions", "hits", "right_hits", "wrong_hits", "misses", "llm_calls", "input_tokens",
                     "output_tokens", "right_steps", "wasted_steps", "subgoals", "cache_entries", "footprint_bytes",
                     *EXTRA_COUNTERS)
         if n:
-            ints = np.add.reduceat(np.stack([np.asarray(a[k], dtype=np.int64) for k in (*int_keys,
-                                            "reference_decisions", "reference_done")], axis=1), starts, axis=0)
-            floats = np.add.reduceat(np.stack([a["cost_usd"], a["wait_s"], a["fallback_latency_s"] * a["misses"]],
-                                              axis=1), starts, axis=0)
+            sc = np.add.reduceat(c, starts, axis=0)
+            fp = np.add.reduceat(np.stack([c[:, C.ENTRIES] * self._eb[ep_of], self._ref_dec], axis=1), starts, axis=0)
+            misses = c[:, C.MISS]
+            floats = np.add.reduceat(np.stack([self._cost, c[:, C.WAIT_US] / US,
+                                               _div(c[:, C.MISS_WAIT_US] / US, misses) * misses], axis=1),
+                                     starts, axis=0)
         else:
-            ints = np.zeros((0, len(int_keys) + 2), dtype=np.int64)
+            sc = np.zeros((0, len(C)), dtype=np.int64)
+            fp = np.zeros((0, 2), dtype=np.int64)
             floats = np.zeros((0, 3))
-        col = {k: ints[:, i] for i, k in enumerate(int_keys)}
-        self._sums = dict(zip(int_keys, ints.sum(axis=0).tolist(), strict=False))
+        col = {
+            "decisions": sc[:, C.DECISIONS],
+            "hits": sc[:, C.RIGHT] + sc[:, C.WRONG],
+            "right_hits": sc[:, C.RIGHT],
+            "wrong_hits": sc[:, C.WRONG],
+            "misses": sc[:, C.MISS],
+            "llm_calls": sc[:, C.CALLS],
+            "input_tokens": sc[:, C.IN_TOK_TARGET] + sc[:, C.IN_TOK_DRAFT],
+            "output_tokens": sc[:, C.OUT_TOK_TARGET] + sc[:, C.OUT_TOK_DRAFT],
+            "right_steps": sc[:, C.RIGHT_STEPS],
+            "wasted_steps": sc[:, C.WRONG_STEPS],
+            "subgoals": sc[:, C.SUBGOALS],
+            "cache_entries": sc[:, C.ENTRIES],
+            "footprint_bytes": fp[:, 0],
+        }
+        for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
+            col[k] = sc[:, ci]
+        tot = sc.sum(axis=0).tolist()
+        sums = {"decisions": tot[C.DECISIONS], "hits": tot[C.RIGHT] + tot[C.WRONG], "right_hits": tot[C.RIGHT],
+                "wrong_hits": tot[C.WRONG], "misses": tot[C.MISS], "llm_calls": tot[C.CALLS],
+                "input_tokens": tot[C.IN_TOK_TARGET] + tot[C.IN_TOK_DRAFT],
+                "output_tokens": tot[C.OUT_TOK_TARGET] + tot[C.OUT_TOK_DRAFT], "right_steps": tot[C.RIGHT_STEPS],
+                "wasted_steps": tot[C.WRONG_STEPS], "subgoals": tot[C.SUBGOALS], "cache_entries": tot[C.ENTRIES],
+                "footprint_bytes": int(fp[:, 0].sum())}
+        for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
+            sums[k] = tot[ci]
+        self._sums = {k: sums[k] for k in int_keys}
+        rows_left = fp[:, 1] - sc[:, C.ROWS_DONE]
         credited = col["subgoals"]
-        rows_left = ints[:, -2] - ints[:, -1]
         success = np.zeros(n, dtype=np.float64)
         for i, r in enumerate(self.results):
             d = r.data
