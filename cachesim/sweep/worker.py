@@ -11,16 +11,20 @@ own generators (:func:`cachesim.replay.replay`), and ``episode`` is its position
 from __future__ import annotations
 
 import os
+import pickle
 from collections import OrderedDict
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import polars as pl
 
-from cachesim.engine import EngineConfig
+from cachesim.engine import EngineConfig, LaneSet, replay_lanes
+from cachesim.metrics import Metrics
 from cachesim.policies import WarmStart
-from cachesim.replay import plan_lane, replay_many
+from cachesim.pricing import PriceTable
+from cachesim.replay import episode_data, plan_lane
 from cachesim.trace import Episode, read_episodes
 from cachesim.trace.reader import episodes_from_contents
 from cachesim.trace.records import read_contents
@@ -110,38 +114,95 @@ CACHE = EpisodeCache()
 
 def run_task(task: Task) -> TaskResult:
     """Replay every trial of ``task`` on every episode of its corpus: each episode goes through
-    the engine once for all the trials (one lane each, :func:`cachesim.replay.replay_many`)."""
+    the engine once for all the trials (one lane each, :func:`cachesim.engine.replay_lanes`).
+    The rows are the ``episodes`` frame of each trial's :class:`~cachesim.replay.Result`, with
+    the trial's columns in front, computed for all the trials of a batch at once (one
+    :class:`~cachesim.metrics.Metrics` over every trial x episode) instead of one result each."""
     ref = task.corpus
-    lanes = [plan_lane(t.strategy, t.policy, t.delay, t.seed, warm=t.warm, engine=t.engine,
-                       target_model=t.target_model, record_events=False) for t in task.trials]
-    parts: dict[str, list[pl.DataFrame]] = {t.id: [] for t in task.trials}
-    decisions = 0
+    lanes = LaneSet([plan_lane(t.strategy, t.policy, t.delay, t.seed, warm=_same_warm(t.warm), engine=t.engine,
+                               target_model=t.target_model, record_events=False) for t in task.trials])
     decoded = 0
     if ref.stream:
         batches = _batches(_decode(ref), ref.batch)
     else:
         eps, decoded = CACHE.get(ref)
         batches = iter([eps])
+    prices = PriceTable.default()
+    frames: list[pl.DataFrame] = []
+    sizes: list[int] = []
     offset = 0
     for batch in batches:
         if ref.stream:
             decoded += len(batch)
-        for t, res in zip(task.trials, replay_many(batch, lanes), strict=True):
-            frame = res.episodes
-            if offset:
-                frame = frame.with_columns(pl.col("episode") + offset)
-            parts[t.id].append(frame)
-            decisions += int(res.totals["decisions"])
+        per_episode = [replay_lanes(episode_data(ep), lanes) for ep in batch]
+        results = [per_episode[i][k] for k in range(len(lanes)) for i in range(len(batch))]
+        m = Metrics(results, prices)
+        cols = dict(m.episode)
+        cols["episode"] = np.tile(np.arange(offset, offset + len(batch), dtype=np.int64), len(lanes))
+        frames.append(pl.DataFrame(cols))
+        sizes.append(len(batch))
         offset += len(batch)
-    frames = [_with_columns(pl.concat(parts[t.id]), t) for t in task.trials if parts[t.id]]
-    rows = pl.concat(frames, how="diagonal_relaxed") if frames else pl.DataFrame()
-    return TaskResult(tuple(t.id for t in task.trials), rows, decisions, decoded, os.getpid())
+    if not offset:
+        return TaskResult(tuple(t.id for t in task.trials), pl.DataFrame(), 0, decoded, os.getpid())
+    frame = frames[0] if len(frames) == 1 else pl.concat(frames).gather(_trial_major(sizes, len(lanes)))
+    rows = _with_trial_columns(frame, task.trials, offset)
+    return TaskResult(tuple(t.id for t in task.trials), rows, int(frame["decisions"].sum()), decoded, os.getpid())
 
 
-def _with_columns(frame: pl.DataFrame, t: TrialTask) -> pl.DataFrame:
-    cols = [pl.lit(v, dtype=DTYPES[d]).alias(name) for name, v, d in t.columns]
-    names = [name for name, _, _ in t.columns]
-    return frame.with_columns(cols).select(*names, *[c for c in frame.columns if c not in names])
+_WARMS: dict[bytes, WarmStart] = {}
+_SEEN: dict[int, tuple[WarmStart, WarmStart]] = {}
+_WARMS_KEPT = 64
+
+
+def _same_warm(warm: WarmStart | None) -> WarmStart | None:
+    """The warm start this worker already holds with the same content as ``warm``, if any.
+    Each task arrives with its own copy of its trials' warm starts (unpickled anew), and the
+    policy's arrays prepared for an episode are kept per warm start object; without this, every
+    task would prepare them again for every episode (and keep every copy)."""
+    if warm is None:
+        return None
+    seen = _SEEN.get(id(warm))
+    if seen is not None and seen[0] is warm:
+        return seen[1]
+    key = pickle.dumps(warm, protocol=pickle.HIGHEST_PROTOCOL)
+    hit = _WARMS.get(key)
+    if hit is None:
+        if len(_WARMS) >= _WARMS_KEPT:
+            _WARMS.pop(next(iter(_WARMS)))
+        hit = _WARMS[key] = warm
+    if len(_SEEN) >= _WARMS_KEPT:
+        _SEEN.pop(next(iter(_SEEN)))
+    _SEEN[id(warm)] = (warm, hit)
+    return hit
+
+
+def _trial_major(sizes: list[int], n_trials: int) -> np.ndarray:
+    """The order that puts rows stored batch by batch (each batch trial-major) trial by trial."""
+    starts = np.cumsum([0, *(n * n_trials for n in sizes[:-1])])
+    return np.concatenate([np.arange(s + k * n, s + (k + 1) * n) for k in range(n_trials)
+                           for s, n in zip(starts, sizes, strict=True)])
+
+
+def _with_trial_columns(frame: pl.DataFrame, trials: tuple[TrialTask, ...], n_eps: int) -> pl.DataFrame:
+    """``frame`` (``n_eps`` rows per trial, trial by trial) with each trial's columns in front,
+    as concatenating each trial's frame with its columns (``diagonal_relaxed``) gives."""
+    names: list[str] = []
+    for t in trials:
+        names.extend(n for n, _, _ in t.columns if n not in names)
+    values = [{n: (v, d) for n, v, d in t.columns} for t in trials]
+    first = [n for n, _, _ in trials[0].columns]
+    later = [n for n in names if n not in first]
+    index = pl.Series(np.repeat(np.arange(len(trials)), n_eps))
+    dtypes = {n: {vals[n][1] for vals in values if n in vals} for n in names}
+    if all(len(d) == 1 for d in dtypes.values()):
+        table = pl.DataFrame([pl.Series(n, [vals[n][0] if n in vals else None for vals in values],
+                                        dtype=DTYPES[next(iter(dtypes[n]))]) for n in names])
+    else:
+        table = pl.concat([pl.DataFrame([pl.Series(n, [v], dtype=DTYPES[d]) for n, v, d in t.columns]) for t in trials],
+                          how="diagonal_relaxed")
+    table = table[index]
+    rest = [c for c in frame.columns if c not in names]
+    return pl.concat([table.select(first), frame.select(rest), table.select(later)], how="horizontal")
 
 
 def _decode(ref: CorpusRef) -> Iterator[Episode]:
