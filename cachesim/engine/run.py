@@ -221,6 +221,14 @@ class LaneSet:
         self.use_jit = jit if jit is not None else not jit_disabled()
         self.key = ("plan", self.use_jit, tuple(_lane_key(ln) for ln in self.lanes))
         self.static = [_static(ln, self.use_jit) for ln in self.lanes]
+        classes: dict[Any, list[int]] = {}
+        for i, (ln, st) in enumerate(zip(self.lanes, self.static, strict=True)):
+            key = (st.smod.__name__, st.pmod.__name__, st.dmod.__name__, st.skey, st.pkey,
+                   id(ln.warm) if st.uses else None, ln.target_model, None if st.draft is _NO_DRAFT else ("d", st.draft),
+                   st.compiled, tuple(id(f) for m in st.extra.values() for f in m.values()))
+            classes.setdefault(key, []).append(i)
+        self.classes = list(classes.values())
+        """Lanes that share a kernel call on any episode, whatever it is."""
         self._packed: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
 
     def __len__(self) -> int:
@@ -267,7 +275,9 @@ def replay_lanes(data: EpisodeData, lanes: Sequence[Lane] | LaneSet, *, jit: boo
 def _groups(data: EpisodeData, ls: LaneSet) -> list[_Group]:
     """The lanes that can share a kernel call, with the prepared arrays they share."""
     groups: dict[Any, _Group] = {}
-    for i, (lane, st) in enumerate(zip(ls.lanes, ls.static, strict=True)):
+    for members in ls.classes:
+        i = members[0]
+        lane, st = ls.lanes[i], ls.static[i]
         smod, pmod = st.smod, st.pmod
         target = lane.target_model or data.planner_model
         models = (target, target if st.draft is _NO_DRAFT else st.draft)
@@ -284,7 +294,9 @@ def _groups(data: EpisodeData, ls: LaneSet) -> list[_Group]:
             else:
                 pd = _memo(data, ("pd", NO_POLICY), lambda p=pmod: p.prepare(data, None, None))
             g = groups[key] = _Group([], smod, pmod, st.dmod, sd, pd, models, st.compiled, st.extra)
-        g.lanes.append(i)
+        g.lanes.extend(members)
+    for g in groups.values():
+        g.lanes.sort()
     return list(groups.values())
 
 
