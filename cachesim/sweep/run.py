@@ -38,8 +38,11 @@ from cachesim.sweep.worker import (
 TASKS_PER_WORKER = 4
 """Tasks per worker when episodes are kept decoded: enough to balance the load, few enough that
 the per-task cost (results sent back, a part written) stays small."""
-MAX_CHUNK = 32
-"""Trials per task at most when episodes are kept decoded (what a kill can lose per worker)."""
+MAX_CHUNK = 128
+"""Trials per task at most when episodes are kept decoded (what a kill can lose per worker; a
+second or two of replay on the paper corpus). Each task's rows are one Parquet part, and each
+task has a fixed cost (sending it and its rows, writing the part): 32 made the moonshot's
+120,000 trials 3,750 parts."""
 MAX_STREAM_CHUNK = 64
 """Trials per task at most when streaming (each task decodes its corpus once)."""
 
