@@ -89,8 +89,8 @@ class Metrics:
         self._eb = np.array([r.entry_bytes for r in self.results], dtype=np.int64)
         self._ref_dec = np.concatenate([np.asarray(r.data.agent_hi) - np.asarray(r.data.agent_lo)
                                         for r in self.results]) if self.results else np.zeros(0, dtype=np.int64)
-        self.episode = self._episode_columns(n_ag)
-        self.totals = _aggregate(self.episode, len(self.results), self._sums)
+        self._n_ag = n_ag
+        self.totals = _aggregate(self._core(n_ag), len(self.results), self._sums)
 
     @cached_property
     def agent(self) -> dict[str, Any]:
@@ -128,16 +128,13 @@ class Metrics:
             a[k] = c[:, col]
         return a
 
-    def _episode_columns(self, n_ag: list[int]) -> dict[str, Any]:
-        """The per-episode sums of the agent columns, from one sum of the counters per episode
-        (integers: exact in any order) and the float columns summed as before."""
+    def _core(self, n_ag: list[int]) -> dict[str, Any]:
+        """The sums per episode that the totals need, from one sum of the counters per episode
+        (integers: exact in any order) and the float columns summed as before; the other
+        episode columns are built from them when first read (:attr:`episode`)."""
         n = len(self.results)
         c, ep_of = self._c, self.ep_of
-        steps = self._steps_ep
         starts = np.concatenate([[0], np.cumsum(n_ag)[:-1]]).astype(np.int64) if n else np.zeros(0, np.int64)
-        int_keys = ("decisions", "hits", "right_hits", "wrong_hits", "misses", "llm_calls", "input_tokens",
-                    "output_tokens", "right_steps", "wasted_steps", "subgoals", "cache_entries", "footprint_bytes",
-                    *EXTRA_COUNTERS)
         if n:
             sc = np.add.reduceat(c, starts, axis=0)
             fp = np.add.reduceat(np.stack([c[:, C.ENTRIES] * self._eb[ep_of], self._ref_dec], axis=1), starts, axis=0)
@@ -149,12 +146,55 @@ class Metrics:
             sc = np.zeros((0, len(C)), dtype=np.int64)
             fp = np.zeros((0, 2), dtype=np.int64)
             floats = np.zeros((0, 3))
+        tot = sc.sum(axis=0).tolist()
+        end_step = [int(r.s[S.END_STEP]) for r in self.results]
+        sums = {"decisions": tot[C.DECISIONS], "hits": tot[C.RIGHT] + tot[C.WRONG], "right_hits": tot[C.RIGHT],
+                "wrong_hits": tot[C.WRONG], "misses": tot[C.MISS], "llm_calls": tot[C.CALLS],
+                "input_tokens": tot[C.IN_TOK_TARGET] + tot[C.IN_TOK_DRAFT],
+                "output_tokens": tot[C.OUT_TOK_TARGET] + tot[C.OUT_TOK_DRAFT], "right_steps": tot[C.RIGHT_STEPS],
+                "wasted_steps": tot[C.WRONG_STEPS], "subgoals": tot[C.SUBGOALS], "cache_entries": tot[C.ENTRIES],
+                "footprint_bytes": int(fp[:, 0].sum()), "steps": sum(end_step)}
+        for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
+            sums[k] = tot[ci]
+        self._sums = sums
+        rows_left = fp[:, 1] - sc[:, C.ROWS_DONE]
+        credited = sc[:, C.SUBGOALS]
+        success = np.zeros(n, dtype=np.float64)
+        for i, r in enumerate(self.results):
+            d = r.data
+            info = d.info
+            if d.fraction_success:
+                success[i] = credited[i] / info.subgoals_total if info.subgoals_total else 0.0
+            else:
+                complete = credited[i] >= d.subgoals_ref and (d.subgoals_ref > 0 or rows_left[i] == 0)
+                success[i] = 1.0 if (info.success and complete) else 0.0
+        end_us = np.array([r.s[S.END_US] for r in self.results], dtype=np.int64)
+        self._parts = (sc, fp, floats, end_us, end_step)
+        core = {
+            "success": success,
+            "latency_s": end_us / US,
+            "reference_success": np.array([r.data.info.score for r in self.results], dtype=np.float64),
+            "cost_usd": floats[:, 0],
+            "wait_s": floats[:, 1],
+            "misses": sc[:, C.MISS],
+            "fallback_latency_s": _div(floats[:, 2], sc[:, C.MISS]),
+        }
+        self._core_cols = core
+        return core
+
+    @cached_property
+    def episode(self) -> dict[str, Any]:
+        """One row per episode: the sums of the agent columns and the episode's own."""
+        n = len(self.results)
+        n_ag = self._n_ag
+        sc, fp, floats, end_us, end_step = self._parts
+        core = self._core_cols
         col = {
             "decisions": sc[:, C.DECISIONS],
             "hits": sc[:, C.RIGHT] + sc[:, C.WRONG],
             "right_hits": sc[:, C.RIGHT],
             "wrong_hits": sc[:, C.WRONG],
-            "misses": sc[:, C.MISS],
+            "misses": core["misses"],
             "llm_calls": sc[:, C.CALLS],
             "input_tokens": sc[:, C.IN_TOK_TARGET] + sc[:, C.IN_TOK_DRAFT],
             "output_tokens": sc[:, C.OUT_TOK_TARGET] + sc[:, C.OUT_TOK_DRAFT],
@@ -166,46 +206,24 @@ class Metrics:
         }
         for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
             col[k] = sc[:, ci]
-        tot = sc.sum(axis=0).tolist()
-        sums = {"decisions": tot[C.DECISIONS], "hits": tot[C.RIGHT] + tot[C.WRONG], "right_hits": tot[C.RIGHT],
-                "wrong_hits": tot[C.WRONG], "misses": tot[C.MISS], "llm_calls": tot[C.CALLS],
-                "input_tokens": tot[C.IN_TOK_TARGET] + tot[C.IN_TOK_DRAFT],
-                "output_tokens": tot[C.OUT_TOK_TARGET] + tot[C.OUT_TOK_DRAFT], "right_steps": tot[C.RIGHT_STEPS],
-                "wasted_steps": tot[C.WRONG_STEPS], "subgoals": tot[C.SUBGOALS], "cache_entries": tot[C.ENTRIES],
-                "footprint_bytes": int(fp[:, 0].sum())}
-        for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
-            sums[k] = tot[ci]
-        self._sums = {k: sums[k] for k in int_keys}
-        rows_left = fp[:, 1] - sc[:, C.ROWS_DONE]
-        credited = col["subgoals"]
-        success = np.zeros(n, dtype=np.float64)
-        for i, r in enumerate(self.results):
-            d = r.data
-            info = d.info
-            if d.fraction_success:
-                success[i] = credited[i] / info.subgoals_total if info.subgoals_total else 0.0
-            else:
-                complete = credited[i] >= d.subgoals_ref and (d.subgoals_ref > 0 or rows_left[i] == 0)
-                success[i] = 1.0 if (info.success and complete) else 0.0
-        end_us = np.array([r.s[S.END_US] for r in self.results], dtype=np.int64)
         sps = np.array([r.data.sps_us for r in self.results], dtype=np.int64)
         e: dict[str, Any] = {
             "episode": np.arange(n, dtype=np.int64),
             "episode_id": [r.data.info.episode_id for r in self.results],
             "benchmark": [r.data.info.benchmark for r in self.results],
             "agents": np.array(n_ag, dtype=np.int64),
-            "steps": np.array([r.s[S.END_STEP] for r in self.results], dtype=np.int64),
-            "latency_s": end_us / US,
-            "paused_s": np.maximum(0.0, (end_us - steps * sps) / US),
+            "steps": np.array(end_step, dtype=np.int64),
+            "latency_s": core["latency_s"],
+            "paused_s": np.maximum(0.0, (end_us - self._steps_ep * sps) / US),
             "budget_exhausted": np.array([bool(r.s[S.BY_BUDGET]) for r in self.results], dtype=bool),
-            "success": success,
-            "reference_success": np.array([r.data.info.score for r in self.results], dtype=np.float64),
+            "success": core["success"],
+            "reference_success": core["reference_success"],
         }
         e.update(col)
-        e["cost_usd"] = floats[:, 0]
-        e["wait_s"] = floats[:, 1]
+        e["cost_usd"] = core["cost_usd"]
+        e["wait_s"] = core["wait_s"]
         e["hit_rate"] = _div(e["hits"], e["decisions"])
-        e["fallback_latency_s"] = _div(floats[:, 2], e["misses"])
+        e["fallback_latency_s"] = core["fallback_latency_s"]
         e["accuracy"] = _div((e["right_steps"] - e["wasted_steps"]).astype(np.float64), e["steps"] * e["agents"])
         return e
 

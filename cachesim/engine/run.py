@@ -211,6 +211,23 @@ def _static(lane: Lane, use_jit: bool) -> _Static:
                    getattr(lane.strategy, "draft_model", _NO_DRAFT))
 
 
+class _PlanKey:
+    """A lane set's key in an episode's prepared calls, hashed once (hashing it hashes every
+    lane's configs)."""
+
+    __slots__ = ("t", "h")
+
+    def __init__(self, t: tuple) -> None:
+        self.t = t
+        self.h = hash(t)
+
+    def __hash__(self) -> int:
+        return self.h
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _PlanKey) and self.h == other.h and self.t == other.t
+
+
 class LaneSet:
     """Lanes resolved once for all the episodes they replay (:func:`replay_lanes` takes one in
     place of a list of lanes): each lane's hook modules and structural keys, and the packed
@@ -219,7 +236,7 @@ class LaneSet:
     def __init__(self, lanes: Sequence[Lane], *, jit: bool | None = None) -> None:
         self.lanes = list(lanes)
         self.use_jit = jit if jit is not None else not jit_disabled()
-        self.key = ("plan", self.use_jit, tuple(_lane_key(ln) for ln in self.lanes))
+        self.key = _PlanKey(("plan", self.use_jit, tuple(_lane_key(ln) for ln in self.lanes)))
         self.static = [_static(ln, self.use_jit) for ln in self.lanes]
         classes: dict[Any, list[int]] = {}
         for i, (ln, st) in enumerate(zip(self.lanes, self.static, strict=True)):
@@ -365,6 +382,7 @@ class _Call:
     seed_of: np.ndarray
     record: bool
     entry_bytes: int
+    caps: tuple[int, int] | None = None
 
     def run(self, out: list[JobResult | None]) -> None:
         data, g = self.data, self.g
@@ -373,10 +391,14 @@ class _Call:
         while True:
             h = self.hint if todo is None else self.hint[todo]
             n = n_lanes if todo is None else todo.size
-            if self.record:
-                cap_ev, cap_pl = (int(x) for x in h[:, _EV_PL].max(axis=0))
-            else:
+            if not self.record:
                 cap_ev = cap_pl = 0
+            elif todo is None:
+                if self.caps is None:
+                    self.caps = tuple(int(x) for x in h[:, _EV_PL].max(axis=0))
+                cap_ev, cap_pl = self.caps
+            else:
+                cap_ev, cap_pl = (int(x) for x in h[:, _EV_PL].max(axis=0))
             OUT_S = np.zeros((n, L.N_S), dtype=np.int64)
             OUT_C = np.zeros((n, data.n_agents, L.N_C), dtype=np.int64)
             OUT_EV = np.zeros((n, cap_ev, L.EV_COLS), dtype=np.int64)
@@ -403,6 +425,7 @@ class _Call:
                 return
             todo = np.array(again, dtype=np.int64)
             self.hint[todo] *= 2
+            self.caps = None
             self.n_draws *= 2
             self._draw()
 
