@@ -8,8 +8,9 @@ the folder's training episodes (``train/``). ``first`` is the first pass of the 
 or compiles the kernel and builds the episodes' arrays and warm starts); ``best`` the fastest of
 ``--repeat`` further passes with the event log, ``no log`` without it. The reference, measured in
 the same run, is the engine alone: the same replays as calls of
-:func:`cachesim.engine.replay_lanes` per episode (the compiled kernel and its per-call
-preparation, without metrics or result frames), so the ratio ``engine / no log`` says how much
+:func:`cachesim.engine.replay_lanes` per episode, one :class:`~cachesim.engine.LaneSet` per
+folder as ``replay()`` builds (the compiled kernel and its per-call preparation, without
+metrics or result frames), so the ratio ``engine / no log`` says how much
 of a user's call is the replay itself (1.0: no overhead). Before any timing, the one-time cost
 of each strategy's kernel is reported: its compilation after an install (timed in a fresh
 process with an empty numba cache) and its load from the cache in a later process. One core:
@@ -68,7 +69,7 @@ def compile_times(strategy: str, folder: Path) -> tuple[float, float]:
 
 def main(argv: list[str] | None = None) -> int:
     import cachesim
-    from cachesim.engine import replay_lanes
+    from cachesim.engine import LaneSet, replay_lanes
     from cachesim.replay import episode_data, plan_lane
     from cachesim.warmstart import resolve_warm_start
 
@@ -110,12 +111,14 @@ def main(argv: list[str] | None = None) -> int:
         for ev, train in groups:
             warm = resolve_warm_start(train, 2) if name == "agenticcache" and train else None
             lane = plan_lane(name, None, args.delay, 0, warm=warm, record_events=False)
-            jobs.extend((episode_data(e), lane) for e in ev)
+            jobs.append(([episode_data(e) for e in ev], lane))
 
         def kernel(jobs: list = jobs) -> float:
             t0 = time.perf_counter()
-            for data, lane in jobs:
-                replay_lanes(data, [lane])
+            for datas, lane in jobs:
+                lanes = LaneSet([lane])
+                for data in datas:
+                    replay_lanes(data, lanes)
             return time.perf_counter() - t0
 
         kern = min(kernel() for _ in range(args.repeat))
