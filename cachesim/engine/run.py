@@ -431,6 +431,9 @@ class _Call:
 
     def _draw(self) -> None:
         bufs = [draws(s, self.data.info.episode_id, self.n_draws) for s in self.seeds]
+        if len(bufs) == 1 and bufs[0][0].shape[1] == self.n_draws:
+            self.U, self.Z = bufs[0][0][None], bufs[0][1][None]  # the kernel only reads them: no copy
+            return
         self.U = np.stack([b[0][:, :self.n_draws] for b in bufs])
         self.Z = np.stack([b[1][:self.n_draws] for b in bufs])
 
@@ -445,7 +448,7 @@ def _prepare(data: EpisodeData, lanes: LaneSet, g: _Group) -> _Call:
     seeds = sorted({ln.seed for ln in ls})
     slot = {s: k for k, s in enumerate(seeds)}
     call = _Call(data, fn, kernel_episode(data, g.models), g, seeds, args,
-                 np.tile(_initial_hint(data), (len(ls), 1)), 4 * data.n_rows + 64, np.zeros(0), np.zeros(0),
+                 np.tile(_memo(data, "hint", lambda: _initial_hint(data)), (len(ls), 1)), 4 * data.n_rows + 64, np.zeros(0), np.zeros(0),
                  np.array([slot[ln.seed] for ln in ls], dtype=np.int64), bool(packed[0][:, L.E.RECORD].any()),
                  g.pmod.entry_bytes(g.pd))
     call._draw()
