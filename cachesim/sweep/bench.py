@@ -296,6 +296,7 @@ each = "{root}/*/*"
 
 [[strategy]]
 name = "agenticcache"
+loop = "textbook"
 updates = [false, true]
 replacement = [false, true]
 period_factor = {{ start = 0.5, stop = 5.0, num = 10 }}
@@ -305,7 +306,9 @@ name = "recorded"
 scale = {{ start = 0.25, stop = 4.0, num = {scales}, log = true }}
 """
 """4 ablation settings x 10 updater periods x ``scales`` latency scales (250: 10,000
-configurations), each over every benchmark x model corpus."""
+configurations), each over every benchmark x model corpus. The textbook loop, whose periodic
+updater the periods steer (the artifact's loops query back to back and ignore them), as in the
+measurements before the loop models."""
 
 
 def ensure_paper_corpus(work: Path) -> Path:
