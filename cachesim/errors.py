@@ -48,3 +48,24 @@ class CacheFileError(CachesimError):
         if record:
             where.append(record)
         super().__init__(": ".join([*where, message]))
+
+
+class LogError(CachesimError):
+    """An agent log given to ``cachesim import-log`` cannot be understood.
+
+    ``path`` is the log file, ``line`` the 1-based line (None when no line applies, e.g. a
+    missing file or a whole-file count), ``field`` the field or key that is wrong (None when
+    none applies), ``message`` what is wrong and what was expected.
+    """
+
+    def __init__(self, path: str, line: int | None, field: str | None, message: str) -> None:
+        self.path = str(path)
+        self.line = line
+        self.field = field
+        self.message = message
+        where = [self.path]
+        if line is not None:
+            where.append(f"line {line}")
+        if field:
+            where.append(f"field {field!r}")
+        super().__init__(": ".join([*where, message]))

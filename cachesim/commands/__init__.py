@@ -5,4 +5,4 @@ callable taking the parsed arguments and returning the exit code. Add a module n
 :data:`COMMANDS` to expose a new subcommand.
 """
 
-COMMANDS: tuple[str, ...] = ("info", "validate", "synth", "locality", "import_cache", "replay", "record", "sweep")
+COMMANDS: tuple[str, ...] = ("info", "validate", "synth", "locality", "import_cache", "replay", "record", "sweep", "import_log")

@@ -1,0 +1,52 @@
+"""Importers: agent logs in, one validated trace per episode out (``cachesim import-log``).
+
+Each format is a reader that turns a source (a run folder, or a log file) into a
+:class:`~cachesim.importers.model.Found`: what it is, and per episode the decisions and calls
+read, or the error that names the file, line and field it could not understand. Writing, the
+latency rule and the overwrite rule are shared (:mod:`cachesim.importers.model`).
+
+Formats (``docs/import.md``):
+
+``agenticcache``  the AgenticCache artifact's baseline run folders of CoELA (TDW-MAT), COMBO
+                  (TDW-COOK, TDW-GAME) and COHERENT (BEHAVIOR-1K), detected by their layout.
+
+A layer on the trace layer: imports :mod:`cachesim.trace` and :mod:`cachesim.errors`, never
+the engine or analysis.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from cachesim.errors import ConfigError
+from cachesim.importers import agenticcache
+from cachesim.importers.model import IMPORTER, Found, ImportedEpisode, LatencyRule, write_episode
+
+FORMATS: tuple[str, ...] = ("agenticcache",)
+"""Every ``--format`` name; detection tries them in this order."""
+
+
+def find(source: str | os.PathLike[str], fmt: str | None = None, *,
+         seconds_per_step: float | None = None) -> list[Found]:
+    """Everything importable under ``source``: a run folder itself, or the run folders below it
+    (a folder that is one is not searched further). ``fmt`` restricts the formats tried."""
+    if fmt is not None and fmt not in FORMATS:
+        raise ConfigError(f"--format must be one of {FORMATS}; got {fmt!r}")
+    root = Path(source)
+    if not root.exists():
+        raise ConfigError(f"{root}: no such file or directory")
+    found: list[Found] = []
+    for here, dirs, _ in os.walk(root):
+        dirs.sort()
+        reader = agenticcache.detect(Path(here))
+        if reader is not None:
+            found.append(reader(Path(here), seconds_per_step))
+            dirs.clear()
+    if not found:
+        raise ConfigError(f"{root}: no run folder of a known format found (tried {', '.join(FORMATS)}; "
+                          "see docs/import.md for the layouts)")
+    return found
+
+
+__all__ = ["FORMATS", "IMPORTER", "Found", "ImportedEpisode", "LatencyRule", "find", "write_episode"]
