@@ -8,15 +8,19 @@ LOGS.md's constructed examples as the records.
 from __future__ import annotations
 
 import ast
+import io
 import json
+import re
 from pathlib import Path
 
+import polars as pl
 import pytest
 from mcap.reader import make_reader
 
 import cachesim
 from cachesim.cli import main
 from cachesim.errors import ConfigError
+from cachesim.importers.decision_log import load_mapping
 from cachesim.importers.model import LatencyRule, spread_us
 from cachesim.trace import read_episode
 from cachesim.trace.summary import summarize
@@ -323,3 +327,67 @@ def test_importers_sit_on_the_trace_layer():
             if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("cachesim"):
                 used.add(node.module.split(".")[1])
     assert used <= {"trace", "errors", "importers"}, used
+
+
+# -- the generic decision log (docs/import.md's template and worked example) -----------------
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "import.md"
+
+
+def _doc_blocks() -> tuple[str, str, str]:
+    """The template mapping, the worked example's log and its mapping, as docs/import.md shows them."""
+    text = DOC.read_text()
+    part = text[text.index("## Format `decision-log`"):]
+    template = re.search(r"### Template mapping\n\n```toml\n(.*?)```", part, re.S).group(1)
+    log = re.search(r"`run.jsonl`.*?```json\n(.*?)```", part, re.S).group(1)
+    mapping = re.search(r"`run.toml`:\n\n```toml\n(.*?)```", part, re.S).group(1)
+    return template, log, mapping
+
+
+def _example(tmp_path: Path, suffix: str = ".jsonl") -> tuple[Path, Path]:
+    _, log, mapping = _doc_blocks()
+    src = tmp_path / f"run{suffix}"
+    frame = pl.read_ndjson(io.BytesIO(log.encode()))
+    {".jsonl": lambda: src.write_text(log), ".csv": lambda: frame.write_csv(src),
+     ".parquet": lambda: frame.write_parquet(src)}[suffix]()
+    (tmp_path / "run.toml").write_text(mapping)
+    return src, tmp_path / "run.toml"
+
+
+def test_the_template_mapping_is_valid(tmp_path):
+    template, _, _ = _doc_blocks()
+    (tmp_path / "t.toml").write_text(template)
+    m = load_mapping(tmp_path / "t.toml")
+    assert m["columns"]["plan"] == "action" and m["metadata"] == {"held": "int", "door_open": "bool"}
+
+
+@pytest.mark.parametrize("suffix", [".jsonl", ".csv", ".parquet"])
+def test_worked_example_imports_as_the_docs_say(tmp_path, suffix):
+    src, mapping = _example(tmp_path, suffix)
+    assert _import(tmp_path, src, extra=("--map", str(mapping))) == 0
+    path = tmp_path / "out" / "kitchen-kitchen-1.mcap"
+    assert validate_file(str(path)) == []
+    ep = read_episode(path)
+    assert ep.decisions.sort(["step", "agent"])["plan_type"].to_list() == ["goto", "wait", "open", "grab"]
+    assert ep.llm_calls["latency_s"].sort().to_list() == [1.25, 3.5, 4.5]
+    assert (ep.info.end_step, ep.info.success, ep.info.step_budget) == (9, True, 20)
+    assert ep.decisions.filter(ep.decisions["agent"] == "r1")["meta.door_open"].to_list() == [False, False, True]
+    assert any("a plan ends where the agent's next begins" in a for a in ep.info.provenance["assumptions"])
+    r = cachesim.replay(str(path), strategy="sync", delay="recorded", seed=0, jit=False)
+    assert r.totals["latency_s"] == pytest.approx(9 * 0.5 + 9.25)
+
+
+def test_a_bad_decision_log_row_names_line_and_column(tmp_path, capsys):
+    src, mapping = _example(tmp_path)
+    lines = src.read_text().splitlines()
+    lines[2] = lines[2].replace('"step": 6', '"step": "six"')
+    src.write_text("\n".join(lines) + "\n")
+    assert _import(tmp_path, src, extra=("--map", str(mapping))) == 1
+    assert f"refused: {src}: line 3: field 'step': expected a whole number; got 'six'" in capsys.readouterr().out
+
+
+def test_a_mapping_naming_a_missing_column_is_refused(tmp_path, capsys):
+    src, mapping = _example(tmp_path)
+    mapping.write_text(mapping.read_text().replace('latency_s = "latency"', 'latency_s = "lat_ms"'))
+    assert _import(tmp_path, src, extra=("--map", str(mapping))) == 2
+    assert f"{src}: field 'lat_ms': no such column (named in {mapping}" in capsys.readouterr().err

@@ -21,7 +21,7 @@ def run(args: argparse.Namespace) -> int:
     rule = LatencyRule.parse(args.latency)
     written = refused = 0
     for source in args.sources:
-        for found in find(source, args.format, seconds_per_step=args.seconds_per_step):
+        for found in find(source, args.format, seconds_per_step=args.seconds_per_step, mapping=args.map):
             print(f"{found.source}: {found.format}: {found.summary}")
             assumed: Counter[str] = Counter()
             for ep in found.episodes:
@@ -52,11 +52,13 @@ def run(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("import-log", help="convert agent logs into traces, one per episode",
-                       description="Read agent logs (the AgenticCache artifact's run folders; docs/import.md) "
+                       description="Read agent logs (the AgenticCache artifact's run folders, or a decision log "
+                                   "with a TOML mapping; docs/import.md) "
                                    "and write one validated trace per episode, saying what was assumed.")
     p.add_argument("sources", nargs="+", metavar="SOURCE", help="run folders, or folders holding them")
     p.add_argument("--out", required=True, metavar="DIR", help="where the traces go (created if needed)")
     p.add_argument("--format", choices=FORMATS, help="the log format (default: detected)")
+    p.add_argument("--map", metavar="MAPPING.toml", help="column mapping of a decision log (docs/import.md)")
     p.add_argument("--latency", default="output-tokens", metavar="RULE",
                    help="how measured wall time is spread over calls without a latency: output-tokens "
                         "(default), equal, or ttft+tpot:ttft=S,tpot=S")
