@@ -8,6 +8,7 @@ LOGS.md's constructed examples as the records.
 from __future__ import annotations
 
 import ast
+import base64
 import io
 import json
 import re
@@ -391,3 +392,83 @@ def test_a_mapping_naming_a_missing_column_is_refused(tmp_path, capsys):
     mapping.write_text(mapping.read_text().replace('latency_s = "latency"', 'latency_s = "lat_ms"'))
     assert _import(tmp_path, src, extra=("--map", str(mapping))) == 2
     assert f"{src}: field 'lat_ms': no such column (named in {mapping}" in capsys.readouterr().err
+
+
+# -- OpenTelemetry GenAI spans, produced by the real opentelemetry-sdk -----------------------
+
+def _otlp_file(path: Path, *, episodes: int = 1, bad_tokens: bool = False) -> None:
+    """Spans an instrumented agent would export: per episode (one OTel trace) two decisions of
+    agent 'scout' with a chat span each, and one orphan chat span of agent 'helper'; times set
+    explicitly (ns), encoded by the OTLP exporter's encoder, written one request per line with
+    hex ids as the collector's file exporter does."""
+    trace_sdk = pytest.importorskip("opentelemetry.sdk.trace", reason="needs the test extra: pip install 'cachesim[test]'")
+    encoder = pytest.importorskip("opentelemetry.exporter.otlp.proto.common.trace_encoder")
+    from google.protobuf.json_format import MessageToDict
+    from opentelemetry.sdk.resources import Resource
+    from opentelemetry.sdk.trace.export import SimpleSpanProcessor
+    from opentelemetry.sdk.trace.export.in_memory_span_exporter import InMemorySpanExporter
+    from opentelemetry.trace import set_span_in_context
+
+    exporter = InMemorySpanExporter()
+    provider = trace_sdk.TracerProvider(resource=Resource.create({"service.name": "helper"}))
+    provider.add_span_processor(SimpleSpanProcessor(exporter))
+    tracer = provider.get_tracer("my-agent")
+    s = 1_000_000_000
+    for e in range(episodes):
+        t = 1_700_000_000 * s + e * 1000 * s
+        root = tracer.start_span("episode", start_time=t, attributes={"episode.success": e == 0})
+        ctx = set_span_in_context(root)
+        for k, (plan, tin, tout, lat) in enumerate((("explore room 2", 3100, 820, 14.25), ("grasp apple", 2900, 400, 9.5))):
+            dec = tracer.start_span("decision", context=ctx, start_time=t + k * 30 * s, attributes={
+                "gen_ai.agent.name": "scout", "decision.plan": plan, "decision.step": k * 50, "held": k})
+            chat = tracer.start_span("chat gpt-5", context=set_span_in_context(dec), start_time=t + k * 30 * s, attributes={
+                "gen_ai.operation.name": "chat", "gen_ai.request.model": "gpt-5", "gen_ai.response.model": "gpt-5",
+                "gen_ai.usage.input_tokens": "many" if bad_tokens and k == 1 else tin, "gen_ai.usage.output_tokens": tout})
+            chat.end(end_time=t + k * 30 * s + int(lat * s))
+            dec.end(end_time=t + k * 30 * s + int(lat * s))
+        orphan = tracer.start_span("chat gpt-5", context=ctx, start_time=t + 70 * s, attributes={
+            "gen_ai.request.model": "gpt-5", "gen_ai.usage.input_tokens": 500, "gen_ai.usage.output_tokens": 50})
+        orphan.end(end_time=t + 72 * s)
+        root.end(end_time=t + 80 * s)
+    lines = []
+    for span in exporter.get_finished_spans():
+        doc = MessageToDict(encoder.encode_spans([span]))
+        for rs in doc["resourceSpans"]:
+            for ss in rs["scopeSpans"]:
+                for sp in ss["spans"]:
+                    for key in ("traceId", "spanId", "parentSpanId"):
+                        if key in sp:
+                            sp[key] = base64.b64decode(sp[key]).hex()
+        lines.append(json.dumps(doc))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_otel_genai_spans_import_with_their_latencies(tmp_path, capsys):
+    src = tmp_path / "spans.jsonl"
+    _otlp_file(src, episodes=2)
+    mapping = tmp_path / "otel.toml"
+    mapping.write_text('[metadata]\nheld = "int"\n\n[episode]\nbenchmark = "scouting"\nstep_budget = 200\n'
+                       'seconds_per_step = 0.5\n')
+    assert _import(tmp_path, src, extra=("--map", str(mapping))) == 0
+    assert "OTLP JSON, 12 spans (6 GenAI calls), 2 episodes" in capsys.readouterr().out
+    files = sorted((tmp_path / "out").glob("*.mcap"))
+    assert len(files) == 2 and all(validate_file(str(f)) == [] for f in files)
+    eps = [read_episode(f) for f in files]
+    ep = next(e for e in eps if e.info.success)
+    assert {a.id for a in ep.info.agents} == {"scout", "helper"}
+    calls = ep.llm_calls.sort(["agent", "step"])
+    assert calls["latency_s"].to_list() == [2.0, 14.25, 9.5]
+    assert calls["decision"].to_list() == [None, 0, 1]
+    assert calls.filter(calls["agent"] == "helper")["step"].to_list() == [140]  # 70 s at 0.5 s per step
+    assert ep.decisions["plan_type"].to_list() == ["explore", "grasp"] and ep.decisions["meta.held"].to_list() == [0, 1]
+    assert ep.info.wall_clock_us == 140 * 500_000 + 25_750_000
+    assert any("call latency = the LLM span's end minus its start" in a for a in ep.info.provenance["assumptions"])
+
+
+def test_a_bad_otel_attribute_names_line_and_attribute(tmp_path, capsys):
+    src = tmp_path / "spans.jsonl"
+    _otlp_file(src, bad_tokens=True)
+    assert _import(tmp_path, src) == 1
+    out = capsys.readouterr().out
+    assert re.search(rf"refused: {re.escape(str(src))}: line \d+: field 'resourceSpans\[0\]\.scopeSpans\[0\]\."
+                     r"spans\[0\]\.attributes\[gen_ai\.usage\.input_tokens\]': expected int; got 'many'", out)

@@ -52,13 +52,13 @@ def run(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("import-log", help="convert agent logs into traces, one per episode",
-                       description="Read agent logs (the AgenticCache artifact's run folders, or a decision log "
-                                   "with a TOML mapping; docs/import.md) "
+                       description="Read agent logs (the AgenticCache artifact's run folders, a decision log "
+                                   "with a TOML mapping, or OTLP JSON GenAI spans; docs/import.md) "
                                    "and write one validated trace per episode, saying what was assumed.")
-    p.add_argument("sources", nargs="+", metavar="SOURCE", help="run folders, or folders holding them")
+    p.add_argument("sources", nargs="+", metavar="SOURCE", help="run folders (or folders holding them), decision logs, OTLP JSON files")
     p.add_argument("--out", required=True, metavar="DIR", help="where the traces go (created if needed)")
     p.add_argument("--format", choices=FORMATS, help="the log format (default: detected)")
-    p.add_argument("--map", metavar="MAPPING.toml", help="column mapping of a decision log (docs/import.md)")
+    p.add_argument("--map", metavar="MAPPING.toml", help="column mapping of a decision log, or [otel] settings of spans (docs/import.md)")
     p.add_argument("--latency", default="output-tokens", metavar="RULE",
                    help="how measured wall time is spread over calls without a latency: output-tokens "
                         "(default), equal, or ttft+tpot:ttft=S,tpot=S")

@@ -11,6 +11,8 @@ Formats (``docs/import.md``):
                   (TDW-COOK, TDW-GAME) and COHERENT (BEHAVIOR-1K), detected by their layout.
 ``decision-log``  a JSONL, CSV or Parquet file, one row per decision, with a TOML mapping
                   (``--map``) that names its columns.
+``otel``          OpenTelemetry GenAI spans in OTLP JSON (a collector's file exporter), with
+                  optional ``[otel]`` settings in the ``--map`` file.
 
 A layer on the trace layer: imports :mod:`cachesim.trace` and :mod:`cachesim.errors`, never
 the engine or analysis.
@@ -22,23 +24,25 @@ import os
 from pathlib import Path
 
 from cachesim.errors import ConfigError
-from cachesim.importers import agenticcache, decision_log
+from cachesim.importers import agenticcache, decision_log, otel
 from cachesim.importers.model import IMPORTER, Found, ImportedEpisode, LatencyRule, write_episode
 
-FORMATS: tuple[str, ...] = ("agenticcache", "decision-log")
+FORMATS: tuple[str, ...] = ("agenticcache", "decision-log", "otel")
 """Every ``--format`` name; detection tries them in this order."""
 
 
 def find(source: str | os.PathLike[str], fmt: str | None = None, *,
          seconds_per_step: float | None = None, mapping: str | os.PathLike[str] | None = None) -> list[Found]:
-    """Everything importable under ``source``: a decision-log file (with its ``mapping``), a run
-    folder itself, or the run folders below it (a folder that is one is not searched further).
-    ``fmt`` restricts the formats tried."""
+    """Everything importable under ``source``: an OTLP JSON file, a decision-log file (with its
+    ``mapping``), a run folder itself, or the run folders below it (a folder that is one is not
+    searched further). ``fmt`` restricts the formats tried."""
     if fmt is not None and fmt not in FORMATS:
         raise ConfigError(f"--format must be one of {FORMATS}; got {fmt!r}")
     root = Path(source)
     if not root.exists():
         raise ConfigError(f"{root}: no such file or directory")
+    if fmt == "otel" or (fmt is None and root.is_file() and otel.is_otlp(root)):
+        return [otel.read_otlp(root, None if mapping is None else Path(mapping), seconds_per_step)]
     if root.is_file() or fmt == "decision-log":
         if mapping is None or root.suffix not in decision_log.SUFFIXES:
             raise ConfigError(f"{root}: a decision log is a {', '.join(decision_log.SUFFIXES)} file read with "
