@@ -472,3 +472,12 @@ def test_a_bad_otel_attribute_names_line_and_attribute(tmp_path, capsys):
     out = capsys.readouterr().out
     assert re.search(rf"refused: {re.escape(str(src))}: line \d+: field 'resourceSpans\[0\]\.scopeSpans\[0\]\."
                      r"spans\[0\]\.attributes\[gen_ai\.usage\.input_tokens\]': expected int; got 'many'", out)
+
+
+@pytest.mark.parametrize("build", [coela_run, combo_run, coherent_run], ids=["coela", "combo", "coherent"])
+def test_the_four_strategies_replay_imported_traces(tmp_path, build):
+    build(tmp_path / "logs")
+    assert _import(tmp_path, tmp_path / "logs") == 0
+    for strategy in ("sync", "parallel", "speculative", "agenticcache"):
+        r = cachesim.replay(str(tmp_path / "out"), strategy=strategy, delay="lognormal", seed=0, jit=False)
+        assert r.totals["latency_s"] > 0, strategy
