@@ -16,7 +16,7 @@ from test_engine import cycle, write_episode
 
 from cachesim.engine import EngineConfig
 from cachesim.replay import plan_lane, replay, replay_many
-from cachesim.strategies.agenticcache import LOOPS, MISSES
+from cachesim.strategies.agenticcache import _CHOICES, LOOP_KNOBS, LOOPS
 from cachesim.trace import read_episodes
 from cachesim.warmstart import resolve_warm_start
 
@@ -67,8 +67,10 @@ def test_lanes_equal_separate_replays(corpus: tuple[list, list]) -> None:
             "parallel": "parallel" + (":events=false" if rng.random() < 0.5 else ""),
             "speculative": f"speculative:depth={int(rng.integers(1, 4))},draft_accuracy={rng.random():.2f}",
             "agenticcache": f"agenticcache:period_factor={rng.uniform(0.5, 4):.2f},replacement={rng.random() < 0.5},"
-                            f"loop={LOOPS[int(rng.integers(len(LOOPS)))]},miss={MISSES[int(rng.integers(len(MISSES)))]}",
-        }[strategy]
+                            f"loop={LOOPS[int(rng.integers(len(LOOPS)))]},"
+                            + ",".join(f"{k}={c[int(rng.integers(len(c)))]}" for k, c in zip(LOOP_KNOBS, _CHOICES, strict=True)
+                                       if rng.random() < 0.4),
+        }[strategy].rstrip(",")
         policy = f"agenticcache:scoring={['C*I', 'C', 'I'][int(rng.integers(3))]},min_obs={int(rng.integers(1, 4))}" \
             if strategy == "agenticcache" else None
         delay = DELAYS[int(rng.integers(len(DELAYS)))]
