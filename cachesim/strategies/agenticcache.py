@@ -33,10 +33,10 @@ which may be set on its own:
   decision comes first and hands it an instruction chain, that decision and the agent's
   following productive decisions of the same burst (up to ``chain_max``), which the agent runs
   without a call (a right hit: COHERENT's cache serves the chain, source
-  ``cache_oracle_augmented``). The budget counts oracle answers (the trace's step budget), not steps. Only
-  the agent holding the latest instruction queries its own LLM (about its own part of a
-  decision's calls); another agent that misses waits until the oracle addresses it. ``none``: no
-  oracle.
+  ``cache_oracle_augmented``). The budget counts oracle answers (the trace's step budget), not
+  steps. Only the agent holding the latest instruction queries its own LLM (about its own part
+  of a decision's calls); another agent that misses waits until the oracle addresses it.
+  ``none``: no oracle.
 * ``all_wait``: when every agent waits for its query (``miss="wait"``), ``first``: the first
   answer lets its agent act at once (COHERENT sleeps until any result); ``every``: the agents
   wait until every one of those queries has answered, and then lose one step, the all-wait step
@@ -56,8 +56,8 @@ When a background answer arrives:
   if the agent is still on the queried decision and not running it (textbook: only in place of
   a wrong plan), or, with ``stale="run"``, if it is executable at the agent's current decision;
 * an answer a waiting miss receives about its own decision is that miss's answer: inserted
-  once, neither a confirmation nor a correction (and only inserted if the agent was woken
-  before it arrived, by the oracle).
+  once, neither a confirmation nor a correction, and run (if the oracle woke the agent before
+  it arrived, only inserted).
 
 Re-decisions. A wrong plan changes nothing in the model (the task state stays the pending
 decision's reference state), so the decision after it sees the same inputs that produced it.
