@@ -19,7 +19,7 @@ from polars.testing import assert_frame_equal
 from cachesim.cli import main as cli_main
 from cachesim.errors import ConfigError
 from cachesim.replay import replay
-from cachesim.sweep import ResultStore, load_sweep, plan_from_dict, run_sweep, summarize
+from cachesim.sweep import ResultStore, load_sweep, plan_from_dict, read_results, run_sweep, summarize
 from cachesim.sweep.grid import range_values
 from cachesim.sweep.store import TMP_PREFIX
 from cachesim.sweep.summary import configurations, pareto_front
@@ -327,6 +327,71 @@ def test_one_writer_per_folder(tmp_path: Path) -> None:
     b = ResultStore(tmp_path)
     b.lock()
     b.unlock()
+
+
+def _read_pandas(folder: Path) -> pl.DataFrame:
+    import pandas as pd
+
+    return pl.from_pandas(pd.read_parquet(folder))
+
+
+def _read_polars(folder: Path) -> pl.DataFrame:
+    return pl.read_parquet(folder / "*.parquet")
+
+
+def _read_pyarrow(folder: Path) -> pl.DataFrame:
+    pq = pytest.importorskip("pyarrow.parquet")
+    return pl.from_arrow(pq.read_table(folder))
+
+
+def _read_duckdb(folder: Path) -> pl.DataFrame:
+    duckdb = pytest.importorskip("duckdb", reason="duckdb is not installed (the test extra installs it)")
+    return duckdb.sql(f"SELECT * FROM read_parquet('{folder}/*.parquet')").pl()
+
+
+@pytest.mark.parametrize("reader", [_read_pandas, _read_polars, _read_pyarrow, _read_duckdb],
+                         ids=["pandas", "polars", "pyarrow", "duckdb"])
+def test_plain_readers_read_every_row_and_column_of_a_folder(corpus: Path, tmp_path: Path, reader) -> None:
+    """Sync parts (no agenticcache knobs) and agenticcache parts share one schema, so a plain
+    reader of the folder gets what read_results gets: every row, every column, the knobs null
+    where they do not apply."""
+    plan = plan_from_dict(doc(corpus))
+    out = tmp_path / "out"
+    run_sweep(plan, out, workers=1, chunk=1)
+    store = ResultStore(out)
+    assert len({tuple(pl.read_parquet_schema(p).items()) for p in store.parts()}) == 1
+    ref = store.read()
+    got = reader(out)
+    assert got.columns == ref.columns
+    got = got.sort("trial_id", "episode")
+    assert_frame_equal(got, ref, check_dtypes=False)
+    assert got.filter(pl.col("strategy") == "sync")["strategy.updates"].is_null().all()
+
+
+def test_an_old_folder_of_unaligned_parts_reads_and_is_aligned_on_the_next_write(corpus: Path, tmp_path: Path) -> None:
+    """Parts written before the store aligned them (sync parts without the agenticcache knob
+    columns): read_results reads them, and the next run into the folder rewrites them to the
+    folder's schema."""
+    plan = plan_from_dict(doc(corpus))
+    clean = run_sweep(plan, tmp_path / "clean", workers=1).results()
+    old = tmp_path / "old"
+    old.mkdir()
+    sync = clean.filter(pl.col("strategy") == "sync")
+    sync = sync.select([c for c in sync.columns if not sync[c].is_null().all()])
+    cache = clean.filter(pl.col("strategy") == "agenticcache")
+    first = cache["trial_id"][0]
+    sync.write_parquet(old / "part-00000001-aaaaaaaaaaaa.parquet")
+    cache.filter(pl.col("trial_id") == first).write_parquet(old / "part-00000002-bbbbbbbbbbbb.parquet")
+    assert "strategy.updates" not in pl.read_parquet_schema(old / "part-00000001-aaaaaaaaaaaa.parquet")
+    partial = read_results(old)
+    assert partial.height == sync.height + 6
+    assert_frame_equal(partial, clean.filter(pl.col("trial_id").is_in(partial["trial_id"].unique().to_list())))
+    again = run_sweep(plan, old, workers=1)
+    assert (again.ran, again.skipped) == (len(plan.trials) - 3, 3)
+    store = ResultStore(old)
+    assert len({tuple(pl.read_parquet_schema(p).items()) for p in store.parts()}) == 1
+    assert_frame_equal(read_results(old), clean)
+    assert_frame_equal(_read_polars(old).sort("trial_id", "episode"), clean)
 
 
 # -- summary -------------------------------------------------------------------------------------

@@ -25,9 +25,10 @@ from cachesim.errors import ConfigError
 from cachesim.sweep.config import SweepPlan, Trial, load_sweep
 from cachesim.sweep.executors import Executor, cpu_count, make_executor, prestart
 from cachesim.sweep.progress import Progress
-from cachesim.sweep.store import ResultStore
+from cachesim.sweep.store import ResultStore, unify_schemas
 from cachesim.sweep.worker import (
     CACHE_FILE_BYTES,
+    DTYPES,
     STREAM_BATCH,
     CorpusRef,
     Task,
@@ -89,6 +90,7 @@ def run_sweep(sweep: SweepPlan | str | os.PathLike[str], out: str | os.PathLike[
         raise ConfigError(f"chunk must be >= 1; got {chunk!r}")
     store = ResultStore(out_dir)
     store.lock()
+    store.reserve(trial_schema(plan.trials))
     t0 = time.perf_counter()
     ex: Executor | None = None
     bar: Progress | None = None
@@ -129,6 +131,21 @@ def run_sweep(sweep: SweepPlan | str | os.PathLike[str], out: str | os.PathLike[
     return SweepRun(plan=plan, out=out_dir, ran=ran, skipped=skipped, elapsed_s=time.perf_counter() - t0,
                     decisions=decisions, executor=ex.name if ex is not None else str(executor),
                     workers=n_workers)
+
+
+def trial_schema(trials: list[Trial]) -> dict[str, pl.DataType]:
+    """The trial columns the rows of ``trials`` carry, with their types (a column typed
+    differently by two trials gets the type that holds both): reserved in the results folder so
+    every part has them all, null where a knob does not apply."""
+    out: dict[str, pl.DataType] = {}
+    for t in trials:
+        for name, _, dtype in t.columns:
+            d = DTYPES[dtype]
+            if name not in out:
+                out[name] = d
+            elif out[name] != d:
+                out = unify_schemas(out, {name: d})
+    return out
 
 
 def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bool | None = None,

@@ -5,13 +5,21 @@ temporary name and renamed into place (``os.replace``), so a part is either whol
 run killed at any moment leaves a readable dataset missing only the trials it had not written.
 Which trials are done is read from the parts themselves (their ``trial_id`` column); there is
 no separate manifest to fall out of step. A lock file keeps two runs from writing one folder.
+
+Every part of a folder has the same schema (the same columns, types and order; a knob that does
+not apply to a trial is null), so any Parquet reader reads the folder whole: pandas, polars,
+pyarrow and DuckDB take one file's schema for all of them, and drop or refuse columns the first
+file lacks. A run declares the columns of all its trials before writing (:meth:`ResultStore.reserve`);
+a part that brings a column the folder lacks (a later sweep into the same folder, or a folder
+written before parts were aligned) makes the store rewrite the older parts with it, each
+atomically, so the folder is uniform after every write.
 """
 
 from __future__ import annotations
 
 import os
 import uuid
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import polars as pl
@@ -23,6 +31,8 @@ PART_SUFFIX = ".parquet"
 TMP_PREFIX = ".tmp-"
 LOCK_NAME = ".lock"
 KEY_COLUMNS = ("trial_id", "episode")
+FRONT_COLUMNS = ("trial_id", "config_id", "corpus", "episode", "episode_id")
+"""Columns a folder holds first, in this order; the rest follow sorted by name."""
 
 
 class ResultStore:
@@ -32,6 +42,8 @@ class ResultStore:
         self.root = Path(root)
         self._n: int | None = None
         self._locked = False
+        self._schema: dict[str, pl.DataType] | None = None
+        self._reserved: dict[str, pl.DataType] = {}
 
     def parts(self) -> list[Path]:
         """The finished part files, in the order they were written (names carry a running
@@ -47,13 +59,44 @@ class ResultStore:
             out.update(pl.read_parquet(p, columns=["trial_id"])["trial_id"].unique().to_list())
         return out
 
+    def reserve(self, schema: Mapping[str, pl.DataType]) -> None:
+        """Columns the parts about to be written may hold (a run's trial columns), so the first
+        part already has them all and no part is rewritten during a run."""
+        self._reserved = unify_schemas(self._reserved, schema)
+
+    def schema(self) -> dict[str, pl.DataType]:
+        """The folder's schema: the union of its parts' columns, in :func:`column_order`
+        (a folder written before parts were aligned may hold parts with fewer columns)."""
+        out: dict[str, pl.DataType] = {}
+        for p in self.parts():
+            out = unify_schemas(out, _part_schema(p))
+        return ordered(out)
+
     def write(self, rows: pl.DataFrame) -> Path:
-        """Add a part holding ``rows`` (complete trials) atomically; returns its path."""
+        """Add a part holding ``rows`` (complete trials) atomically, with the folder's schema
+        (widened by any column ``rows`` or :meth:`reserve` brings, older parts rewritten to
+        match); returns its path."""
         self.root.mkdir(parents=True, exist_ok=True)
         if self._n is None:
             self._n = len(self.parts())
+        if self._schema is None:
+            self._schema = self.schema()
+            self._align(self._schema)
+        target = ordered(unify_schemas(unify_schemas(self._schema, self._reserved), rows.schema))
+        if list(target.items()) != list(self._schema.items()):
+            self._align(target)
+            self._schema = target
         self._n += 1
         name = f"{PART_PREFIX}{self._n:08d}-{uuid.uuid4().hex[:12]}{PART_SUFFIX}"
+        return self._write_part(name, conform(rows, target))
+
+    def _align(self, schema: dict[str, pl.DataType]) -> None:
+        """Rewrite every part whose schema is not ``schema`` (each atomically, same name)."""
+        for p in self.parts():
+            if list(_part_schema(p).items()) != list(schema.items()):
+                self._write_part(p.name, conform(pl.read_parquet(p), schema))
+
+    def _write_part(self, name: str, rows: pl.DataFrame) -> Path:
         tmp = self.root / f"{TMP_PREFIX}{name}"
         rows.write_parquet(tmp, compression="zstd", statistics=True)
         final = self.root / name
@@ -74,8 +117,7 @@ class ResultStore:
         if not frames:
             return pl.DataFrame()
         out = pl.concat(frames, how="diagonal_relaxed")
-        front = [c for c in ("trial_id", "config_id", "corpus", "episode", "episode_id") if c in out.columns]
-        return out.select(*front, *sorted(c for c in out.columns if c not in front)).sort(list(KEY_COLUMNS))
+        return out.select(column_order(out.columns)).sort(list(KEY_COLUMNS))
 
     # ---- one writer at a time -------------------------------------------------------------
 
@@ -107,6 +149,41 @@ class ResultStore:
         if self._locked:
             (self.root / LOCK_NAME).unlink(missing_ok=True)
             self._locked = False
+
+
+def column_order(names: Iterable[str]) -> list[str]:
+    """``names`` in a folder's order: :data:`FRONT_COLUMNS` present, then the rest by name."""
+    names = list(names)
+    front = [c for c in FRONT_COLUMNS if c in names]
+    return front + sorted(c for c in names if c not in front)
+
+
+def ordered(schema: Mapping[str, pl.DataType]) -> dict[str, pl.DataType]:
+    return {n: schema[n] for n in column_order(schema)}
+
+
+def unify_schemas(a: Mapping[str, pl.DataType], b: Mapping[str, pl.DataType]) -> dict[str, pl.DataType]:
+    """The columns of both; a column typed differently gets the type that holds both (polars'
+    supertype, as ``diagonal_relaxed`` concatenation gives: Int64 and Float64 -> Float64)."""
+    if not b:
+        return dict(a)
+    if not a:
+        return dict(b)
+    return dict(pl.concat([pl.DataFrame(schema=dict(a)), pl.DataFrame(schema=dict(b))],
+                          how="diagonal_relaxed").schema)
+
+
+def conform(rows: pl.DataFrame, schema: Mapping[str, pl.DataType]) -> pl.DataFrame:
+    """``rows`` with exactly ``schema``'s columns, types and order (missing columns null)."""
+    extra = set(rows.columns) - set(schema)
+    if extra:
+        raise ValueError(f"rows hold columns outside the folder's schema: {sorted(extra)}")
+    return rows.select([pl.col(n).cast(t) if n in rows.columns else pl.lit(None, dtype=t).alias(n)
+                        for n, t in schema.items()])
+
+
+def _part_schema(path: Path) -> dict[str, pl.DataType]:
+    return dict(pl.read_parquet_schema(path))
 
 
 def _read_pid(path: Path) -> int | None:
