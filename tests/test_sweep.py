@@ -19,7 +19,14 @@ from polars.testing import assert_frame_equal
 from cachesim.cli import main as cli_main
 from cachesim.errors import ConfigError
 from cachesim.replay import replay
-from cachesim.sweep import ResultStore, load_sweep, plan_from_dict, read_results, run_sweep, summarize
+from cachesim.sweep import (
+    ResultStore,
+    load_sweep,
+    plan_from_dict,
+    read_results,
+    run_sweep,
+    summarize,
+)
 from cachesim.sweep.grid import range_values
 from cachesim.sweep.store import TMP_PREFIX
 from cachesim.sweep.summary import configurations, pareto_front
