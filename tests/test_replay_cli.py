@@ -109,3 +109,23 @@ def test_the_papers_direction_on_tdw_mat_like_episodes(tmp_path: Path) -> None:
 def test_training_traces_under_the_eval_directory_are_not_replayed(traces: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run_cli(capsys, str(traces), "--prefill", str(traces / "train"), "--strategy", "sync", "--json")
     assert code == 0 and json.loads(out)["episodes"] == 3
+
+
+def test_prefill_before_the_traces_and_repeated(traces: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--prefill TRAIN TRACES`` leaves TRACES to the positional (the option once swallowed it),
+    and gives what ``TRACES --prefill TRAIN`` gives; ``--prefill`` repeats for more sources."""
+    code, before, err = run_cli(capsys, "--prefill", str(traces / "train"), str(traces / "ev"), "--json")
+    assert code == 0, err
+    _, after, _ = run_cli(capsys, str(traces / "ev"), "--prefill", str(traces / "train"), "--json")
+    assert before == after
+    _, cold, _ = run_cli(capsys, str(traces / "ev"), "--json")
+    assert json.loads(cold) != json.loads(after)
+    (traces / "train2").mkdir()
+    (traces / "train2" / "t0.mcap").write_bytes((traces / "train" / "t0.mcap").read_bytes())
+    code, twice, err = run_cli(capsys, "--prefill", str(traces / "train"), "--prefill", str(traces / "train2"),
+                               str(traces / "ev"), "--json")
+    assert code == 0, err
+    doc = json.loads(twice)
+    assert doc["episodes"] == 3
+    assert "train/t0.mcap" in doc["strategies"]["agenticcache"]["config"]["prefill"]
+    assert "train2/t0.mcap" in doc["strategies"]["agenticcache"]["config"]["prefill"]

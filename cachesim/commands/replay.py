@@ -37,9 +37,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policy", default=None,
                    help="policy spec for strategies that use one, e.g. 'agenticcache:order=3;capacity=20' "
                         "(options separated by ';'), or 'oracle' (default: the strategy's own)")
-    p.add_argument("--prefill", nargs="+", default=None, metavar="TRAIN",
-                   help="warm-start the cache from training traces (files or directories) or prefill JSON files; "
-                        "training traces found under TRACES are not replayed (default: cold start)")
+    # One value per --prefill (repeatable): a list-taking option would swallow the TRACES after it.
+    p.add_argument("--prefill", action="append", default=None, metavar="TRAIN",
+                   help="warm-start the cache from training traces (a file or directory) or a prefill JSON file; "
+                        "repeat for more; training traces found under TRACES are not replayed (default: cold start)")
     p.add_argument("--delay", default="recorded",
                    help="LLM delay model spec: recorded, constant[:seconds=S], lognormal, ttft+tpot, empirical, "
                         "queue:base=MODEL,slots=K|rpm=R (default: recorded)")
