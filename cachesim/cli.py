@@ -1,4 +1,8 @@
-"""The ``cachesim`` command line: a thin dispatcher over :mod:`cachesim.commands`."""
+"""The ``cachesim`` command line: a thin dispatcher over :mod:`cachesim.commands`.
+
+Importing this module loads no command and nothing heavy (polars, numba): ``cachesim --version``
+and ``cachesim --help`` answer at once, and a command imports only its own module.
+"""
 
 from __future__ import annotations
 
@@ -7,14 +11,15 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from cachesim import __version__
 from cachesim.commands import COMMANDS
 from cachesim.errors import CachesimError
+from cachesim.version import __version__
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    """The full parser, or with ``only`` the parser of that one subcommand (so that running a
-    command imports just its module)."""
+    """With ``only``, the parser of that one subcommand (importing just its module); without,
+    every command listed by name and one-line help but none imported, which is all the top-level
+    ``--help``, ``--version`` and an unknown command's error need."""
     parser = argparse.ArgumentParser(
         prog="cachesim",
         description="Trace-driven simulator for plan caching in LLM-driven embodied agents.",
@@ -22,8 +27,11 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"cachesim {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMANDS if only is None else (only,):
-        importlib.import_module(f"cachesim.commands.{name}").register(sub)
+    if only is not None:
+        importlib.import_module(f"cachesim.commands.{only}").register(sub)
+        return parser
+    for name, text in COMMANDS.items():
+        sub.add_parser(name.replace("_", "-"), help=text)
     return parser
 
 

@@ -1,8 +1,20 @@
 """Subcommands of the ``cachesim`` command line, one module each.
 
 Each module defines ``register(subparsers)``, which adds its parser and sets ``func`` to a
-callable taking the parsed arguments and returning the exit code. Add a module name to
-:data:`COMMANDS` to expose a new subcommand.
+callable taking the parsed arguments and returning the exit code. Add a module name and its
+one-line help to :data:`COMMANDS` to expose a new subcommand.
 """
 
-COMMANDS: tuple[str, ...] = ("info", "validate", "synth", "locality", "import_cache", "replay", "record", "sweep", "import_log")
+COMMANDS: dict[str, str] = {
+    "info": "summarise trace files without reading their messages",
+    "validate": "check trace files against the format and its rules",
+    "synth": "generate synthetic episode traces",
+    "locality": "n-gram locality statistics of plan types in traces",
+    "import_cache": "read the paper's published cache files; summarise them or write a prefill",
+    "replay": "replay traces through planning strategies and print the Table 2 comparison",
+    "record": "record episodes of a third-party environment as traces",
+    "sweep": "run a policy sweep from a TOML file into a resumable Parquet dataset",
+    "import_log": "convert agent logs into traces, one per episode",
+}
+"""Module name -> one-line help. Kept here, not only in the modules, so that ``cachesim --help``
+lists the commands without importing any of them (they pull in polars and numba)."""

@@ -16,6 +16,7 @@ import sys
 from typing import TextIO
 
 from cachesim.cachefiles import TransitionTable, load_cache_file
+from cachesim.commands import COMMANDS
 from cachesim.errors import ConfigError
 from cachesim.locality import SCHEMA_VERSION, context_stat
 from cachesim.prefill import DEFAULT_FIELD_MAPS, Prefill
@@ -105,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "import-cache",
-        help="read the paper's published cache files; summarise them or write a prefill",
+        help=COMMANDS["import_cache"],
         description="Read TDW-MAT 2-gram reports, TDW-COOK/GAME and BEHAVIOR-1K cache JSON (or "
                     "their readable reports), print a summary or the 2-gram locality JSON, and "
                     "optionally write a prefill file.",

@@ -11,6 +11,7 @@ import argparse
 import sys
 from collections import Counter
 
+from cachesim.commands import COMMANDS
 from cachesim.errors import CachesimError, ConfigError
 from cachesim.importers import FORMATS, LatencyRule, find, write_episode
 
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("import-log", help="convert agent logs into traces, one per episode",
+    p = sub.add_parser("import-log", help=COMMANDS["import_log"],
                        description="Read agent logs (the AgenticCache artifact's run folders, a decision log "
                                    "with a TOML mapping, or OTLP JSON GenAI spans; docs/import.md) "
                                    "and write one validated trace per episode, saying what was assumed.")

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from cachesim.commands import COMMANDS
 from cachesim.errors import TraceError
 from cachesim.trace.reader import trace_paths
 from cachesim.trace.summary import TraceSummary, summarize
@@ -14,7 +15,7 @@ SCHEMA_VERSION = 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("info", help="summarise trace files without reading their messages",
+    p = sub.add_parser("info", help=COMMANDS["info"],
                        description="Episode fields, agents, channels with message counts, time range, "
                                    "decisions per agent, LLM calls and tokens, from each file's summary.")
     p.add_argument("paths", nargs="+", metavar="FILE|DIR", help="trace files, or directories searched for *.mcap")

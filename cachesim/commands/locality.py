@@ -14,6 +14,7 @@ import sys
 from collections.abc import Iterable
 from typing import Any, TextIO
 
+from cachesim.commands import COMMANDS
 from cachesim.errors import ConfigError
 from cachesim.locality import (
     GROUP_KEYS,
@@ -93,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "locality",
-        help="n-gram locality statistics of plan types in traces",
+        help=COMMANDS["locality"],
         description="N-gram successor statistics (counts, probabilities, top-k shares, entropy, "
                     "top-1 predictability) of the plan types in trace files, one sequence per "
                     "agent-episode.",

@@ -13,12 +13,13 @@ import sys
 import time
 from dataclasses import replace
 
+from cachesim.commands import COMMANDS
 from cachesim.errors import ConfigError
 from cachesim.llm_models import MODELS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("record", help="record episodes of a third-party environment as traces",
+    p = sub.add_parser("record", help=COMMANDS["record"],
                        description="Run a third-party embodied environment with its own planner and "
                                    "write one v1 MCAP trace per episode.")
     sources = p.add_subparsers(dest="source", metavar="SOURCE")

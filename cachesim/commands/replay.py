@@ -15,6 +15,7 @@ from typing import Any
 
 import polars as pl
 
+from cachesim.commands import COMMANDS
 from cachesim.engine import BLOCKING_MODES, EngineConfig
 from cachesim.errors import ConfigError
 from cachesim.metrics import AGGREGATE_KEYS
@@ -27,7 +28,7 @@ DEFAULT_STRATEGIES = "sync,parallel,speculative,agenticcache"
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "replay", help="replay traces through planning strategies and print the Table 2 comparison",
+        "replay", help=COMMANDS["replay"],
         description="Replay recorded episodes through planning strategies (sync, parallel, speculative, "
                     "agenticcache, or a registered plug-in) with a simulated LLM delay model, and compare "
                     "success rate, wall-clock latency, tokens, cost and cache hit rate.")

@@ -12,12 +12,13 @@ import argparse
 import sys
 from pathlib import Path
 
+from cachesim.commands import COMMANDS
 from cachesim.errors import ConfigError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "sweep", help="run a policy sweep from a TOML file into a resumable Parquet dataset",
+        "sweep", help=COMMANDS["sweep"],
         description="Expand a sweep file (traces, strategies, and lists or ranges of any policy, strategy, "
                     "delay-model or engine knob) into trials, run those not yet in the results folder, and "
                     "print the best configuration per metric and the Pareto front of latency against cost. "

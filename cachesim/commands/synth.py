@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
+from cachesim.commands import COMMANDS
 from cachesim.errors import ConfigError
 from cachesim.llm_models import MODELS
 from cachesim.synth import benchmark_names
@@ -15,7 +16,7 @@ from cachesim.synth.generator import generate
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "synth", help="generate synthetic episode traces",
+        "synth", help=COMMANDS["synth"],
         description="Generate seeded, deterministic episodes from a benchmark's calibrated task model. "
                     "Episode k is the same whatever --episodes is; training episodes (for cache "
                     "prefill) come from a disjoint seed stream and go to OUT/train.",

@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from cachesim.commands import COMMANDS
 from cachesim.trace.reader import TRACE_SUFFIX, trace_paths
 from cachesim.trace.validate import Problem, validate_file
 
@@ -14,7 +15,7 @@ SCHEMA_VERSION = 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("validate", help="check trace files against the format and its rules",
+    p = sub.add_parser("validate", help=COMMANDS["validate"],
                        description="Check every message against its schema and the semantic rules. "
                                    "Prints one line per problem: 'file: record: what is wrong'.")
     p.add_argument("paths", nargs="+", metavar="FILE|DIR", help="trace files, or directories searched for *.mcap")
