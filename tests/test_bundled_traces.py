@@ -33,6 +33,19 @@ def test_the_synthetic_corpus_regenerates_bit_identically(tmp_path):
     assert differ == [], "run `make traces` and commit traces/"
 
 
+def test_bundled_synthetic_traces_pass_pymcap_cli_doctor():
+    """One trace of each synthetic benchmark x model folder (all written by the same writer).
+    The BabyAI traces are left out: they were recorded before the writer stopped asking mcap
+    for an attachment index, and re-recording them needs the minigrid they were recorded with."""
+    from test_trace import _doctor
+
+    for b in SYNTH:
+        for folder in sorted(p for p in (TRACES / b).iterdir() if p.is_dir()):
+            first = sorted(folder.glob("*.mcap"))[0]
+            summary, bad = _doctor(first)
+            assert bad == [] and summary["errors"] == summary["warnings"] == 0, (first, bad)
+
+
 def test_info_summarises_the_bundle_from_summaries(capsys):
     assert main(["info", "--json", str(TRACES)]) == 0
     doc = json.loads(capsys.readouterr().out)

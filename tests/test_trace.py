@@ -64,6 +64,80 @@ def test_files_open_with_the_mcap_library(tmp_path):
     assert meta[0].name == S.EPISODE_METADATA
 
 
+def _recompress(src, dst, compression):
+    """``src`` rewritten by mcap's own writer with ``compression`` (same schemas, channels,
+    messages and episode record)."""
+    from mcap.writer import Writer
+
+    with open(src, "rb") as f, open(dst, "wb") as out:
+        reader = make_reader(f)
+        w = Writer(out, compression=compression, chunk_size=512)
+        w.start(profile=S.PROFILE, library="tests")
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        for schema, channel, m in reader.iter_messages(log_time_order=False):
+            if schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(name=schema.name, encoding=schema.encoding, data=schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = w.register_channel(topic=channel.topic, message_encoding=channel.message_encoding,
+                                                          schema_id=schemas[schema.id])
+            w.add_message(channel_id=channels[channel.id], log_time=m.log_time, data=m.data,
+                          publish_time=m.publish_time, sequence=m.sequence)
+        for meta in reader.iter_metadata():
+            w.add_metadata(meta.name, meta.metadata)
+        w.finish()
+    return dst
+
+
+def test_lz4_compressed_traces_read_like_zstd_ones(tmp_path):
+    """mcap's own writer makes lz4 chunks; the reader reads them to the same episode, and a
+    corrupt one is an error naming the file and the chunk."""
+    from mcap.writer import CompressionType
+
+    src = write_small(tmp_path / "z.mcap")
+    lz4 = _recompress(src, tmp_path / "l.mcap", CompressionType.LZ4)
+    with open(lz4, "rb") as f:
+        assert {c.compression for c in make_reader(f).get_summary().chunk_indexes} == {"lz4"}
+    a, b = read_episode(src), read_episode(lz4)
+    assert a.info == b.info
+    for name in ("decisions", "llm_calls", "events"):
+        assert getattr(a, name).equals(getattr(b, name)), name
+    data = bytearray(lz4.read_bytes())
+    at = data.index(b"lz4") + 3 + 8 + 4   # past the compression string and the records length: the LZ4 frame
+    data[at:at + 4] = b"\0\0\0\0"
+    (tmp_path / "bad.mcap").write_bytes(bytes(data))
+    with pytest.raises(TraceError, match=r"bad\.mcap.*chunk at byte \d+.*lz4 data is corrupt"):
+        read_episode(tmp_path / "bad.mcap")
+
+
+def _doctor(path):
+    """pymcap-cli doctor's JSON summary of ``path`` and its findings above info level."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = shutil.which("pymcap-cli", path=str(Path(sys.executable).parent)) or shutil.which("pymcap-cli")
+    if exe is None:
+        pytest.skip("pymcap-cli is not installed (the test extra installs it)")
+    proc = subprocess.run([exe, "doctor", "--format", "jsonl", str(path)], capture_output=True, text=True, timeout=120)
+    lines = [json.loads(ln) for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    summary = next(x for x in lines if x["type"] == "summary")
+    return summary, [x for x in lines if x["type"] == "finding" and x["severity"] != "info"]
+
+
+def test_written_traces_pass_pymcap_cli_doctor(tmp_path):
+    """The writer asks mcap only for the index groups a trace has (no attachment index)."""
+    from cachesim.synth.generator import generate
+
+    paths = [write_small(tmp_path / "small.mcap")]
+    generate("tdw-mat", "gpt-5", 1, 0, tmp_path / "synth")
+    paths += sorted((tmp_path / "synth").glob("*.mcap"))
+    for p in paths:
+        summary, bad = _doctor(p)
+        assert bad == [] and summary["errors"] == 0 and summary["warnings"] == 0, (p, bad)
+
+
 def test_summary_reads_counts_without_messages(tmp_path):
     s = summarize(str(write_small(tmp_path / "e.mcap")))
     assert s.decisions_per_agent() == {"alice": 3, "bob": 2}

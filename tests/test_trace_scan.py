@@ -103,7 +103,7 @@ def _write(msgs, *, chunk_size: int, compression: CompressionType, chunked: bool
 
 _layouts = st.fixed_dictionaries({
     "chunk_size": st.sampled_from([64, 300, 1 << 20]),
-    "compression": st.sampled_from([CompressionType.NONE, CompressionType.ZSTD]),
+    "compression": st.sampled_from([CompressionType.NONE, CompressionType.ZSTD, CompressionType.LZ4]),
     "chunked": st.booleans(),
     "crcs": st.booleans(),
 })

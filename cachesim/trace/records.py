@@ -207,6 +207,17 @@ def _decompressor() -> zstandard.ZstdDecompressor:
         return _local.dctx
 
 
+def _lz4_decompress(path: str, chunk_at: int, data: bytes) -> bytes:
+    """An lz4 chunk (an LZ4 frame, as the MCAP spec and mcap's own writer make it). Our traces
+    use zstd; lz4 (a dependency of mcap) is imported only when a file has such a chunk."""
+    import lz4.frame
+
+    try:
+        return lz4.frame.decompress(data)
+    except RuntimeError as exc:
+        raise TraceError(path, f"chunk at byte {chunk_at}", f"lz4 data is corrupt ({exc})") from None
+
+
 _PARSED: dict[bytes, ChannelInfo | SchemaInfo] = {}
 """Channel and schema records seen before, by their bytes: every file of a corpus repeats the
 same few, and parsing one costs more than looking it up."""
@@ -401,10 +412,12 @@ def _walk_chunk(c: _Cursor, w: _Walk) -> None:
             data = w.dctx.decompress(bytes(data), max_output_size=size)
         except (zstandard.ZstdError, MemoryError) as exc:
             raise TraceError(c.path, f"chunk at byte {chunk_at}", f"zstd data is corrupt ({exc})") from None
+    elif compression == "lz4":
+        data = _lz4_decompress(c.path, chunk_at, bytes(data))
     elif compression == "":
         data = bytes(data)
     else:
-        raise TraceError(c.path, f"chunk at byte {chunk_at}", f"unsupported chunk compression {compression!r} (cachesim reads zstd or none)")
+        raise TraceError(c.path, f"chunk at byte {chunk_at}", f"unsupported chunk compression {compression!r} (cachesim reads zstd, lz4 or none)")
     if len(data) != size:
         raise TraceError(c.path, f"chunk at byte {chunk_at}", f"decompressed to {len(data)} bytes, header says {size}")
     if crc and zlib.crc32(data) != crc:

@@ -22,7 +22,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from cachesim.errors import TraceError
 from cachesim.trace import schema as S
@@ -66,7 +66,12 @@ class TraceWriter:
         fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
         self._tmp = Path(tmp)
         self._stream = os.fdopen(fd, "wb")
+        # Only the index groups the file has: a trace holds no attachments, and asking mcap for
+        # all of them writes a summary offset to an attachment index group that is never there
+        # (pymcap-cli doctor: SUMMARY_OFFSET_WITHOUT_GROUP). The episode record is a metadata
+        # record, always written by close().
         self._mcap = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD,
+                            index_types=IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA,
                             enable_data_crcs=True)
         self._mcap.start(profile=S.PROFILE, library="cachesim")
         self._schemas = {
