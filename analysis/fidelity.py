@@ -31,7 +31,6 @@ import argparse
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -41,6 +40,7 @@ from typing import Any
 import polars as pl
 
 import cachesim
+from analysis.output import atomic_write
 from analysis.runs import Bundle
 from cachesim.errors import CachesimError, ConfigError
 from cachesim.llm_models import get_model
@@ -723,15 +723,7 @@ def write_fidelity(corpus_dir: str | os.PathLike[str], out_path: str | os.PathLi
             label = str(corpus)
     text = render(compute_fidelity(corpus, seed=seed, label=label, **kw))
     out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(out, lambda tmp: Path(tmp).write_text(text, encoding="utf-8", newline="\n"))
     return out
 
 

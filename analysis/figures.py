@@ -45,6 +45,12 @@ FIGURE4_MODEL = "gpt-5"
 """The published counts come from GPT-5 runs, so Figure 4 compares them with GPT-5 traces."""
 
 
+def relative_to(path: str | os.PathLike[str], folder: str | os.PathLike[str]) -> str:
+    """``path`` relative to ``folder`` (``../traces`` for the bundle seen from ``figures/``),
+    with forward slashes."""
+    return Path(os.path.relpath(Path(path).resolve(), Path(folder).resolve())).as_posix()
+
+
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
@@ -73,7 +79,9 @@ def main(out_dir: str | os.PathLike[str], *, traces: str | os.PathLike[str] = RE
         raise CachesimError(f"no traces under {traces} (generate them with `make traces`)")
     n_eps = {f"{s.benchmark}/{s.model}": len(bundle.episodes(s.benchmark, s.model)) for s in sets}
     lo, hi = min(n_eps.values()), max(n_eps.values())
-    where = (f"{traces}, {lo if lo == hi else f'{lo}-{hi}'} evaluation episodes per benchmark x model "
+    # Paths relative to the output folder, so captions and the manifest do not carry the
+    # layout of the machine that made them.
+    where = (f"{relative_to(traces, out)}, {lo if lo == hi else f'{lo}-{hi}'} evaluation episodes per benchmark x model "
              f"({len(sets)} folders), replay seed {seed}")
     written: list[Path] = []
     t0 = time.perf_counter()
@@ -147,10 +155,10 @@ def main(out_dir: str | os.PathLike[str], *, traces: str | os.PathLike[str] = RE
         _log(f"  {Path(fidelity_out).name} from {fid_corpus} ({time.perf_counter() - t0:.1f} s)")
 
     manifest = {
-        "cachesim_version": __version__, "traces": str(traces), "limit": limit, "seed": seed,
-        "artifact": str(art) if art is not None else None, "long_factor": long_factor,
+        "cachesim_version": __version__, "traces": relative_to(traces, out), "limit": limit, "seed": seed,
+        "artifact": relative_to(art, out) if art is not None else None, "long_factor": long_factor,
         "scale_models": list(scale_models), "episodes": n_eps,
-        "fidelity_corpus": str(fid_corpus) if fid_corpus is not None else None,
+        "fidelity_corpus": relative_to(fid_corpus, out) if fid_corpus is not None else None,
         "outputs": sorted(p.name for p in written),
     }
     written.append(save_json(manifest, out, "manifest"))

@@ -58,12 +58,22 @@ def new_figure(width: float = 6.0, height: float = 3.2, ncols: int = 1, nrows: i
         return plt.subplots(nrows, ncols, figsize=(width, height), **kw)
 
 
-def _atomic_write(path: Path, write) -> None:
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write(path: Path, write) -> None:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``, with
+    the mode any new file gets (0644 under the usual umask; ``mkstemp`` makes its files 0600,
+    which left figures unreadable to others)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -77,7 +87,7 @@ def save_figure(fig: Figure, out_dir: str | os.PathLike[str], name: str) -> list
     with plt.rc_context(STYLE):
         for ext in ("png", "pdf"):
             p = out / f"{name}.{ext}"
-            _atomic_write(p, lambda tmp, ext=ext: fig.savefig(tmp, format=ext, metadata=_METADATA[ext]))
+            atomic_write(p, lambda tmp, ext=ext: fig.savefig(tmp, format=ext, metadata=_METADATA[ext]))
             paths.append(p)
     plt.close(fig)
     return paths
@@ -122,8 +132,8 @@ def save_table(df: pl.DataFrame, out_dir: str | os.PathLike[str], name: str, cap
     out = Path(out_dir)
     md = out / f"{name}.md"
     tex = out / f"{name}.tex"
-    _atomic_write(md, lambda tmp: Path(tmp).write_text(f"**{caption}**\n\n" + markdown_table(df, float_fmt)))
-    _atomic_write(tex, lambda tmp: Path(tmp).write_text(latex_table(df, caption, f"tab:{name}", float_fmt)))
+    atomic_write(md, lambda tmp: Path(tmp).write_text(f"**{caption}**\n\n" + markdown_table(df, float_fmt)))
+    atomic_write(tex, lambda tmp: Path(tmp).write_text(latex_table(df, caption, f"tab:{name}", float_fmt)))
     return [md, tex]
 
 
@@ -174,7 +184,7 @@ def save_json(obj: object, out_dir: str | os.PathLike[str], name: str) -> Path:
     import json
 
     p = Path(out_dir) / f"{name}.json"
-    _atomic_write(p, lambda tmp: Path(tmp).write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n"))
+    atomic_write(p, lambda tmp: Path(tmp).write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n"))
     return p
 
 

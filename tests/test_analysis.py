@@ -7,7 +7,10 @@ episode each) is generated once per session; it is not the bundled ``traces/``.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -19,7 +22,7 @@ from matplotlib.figure import Figure
 from tracefactory import write_small
 
 from analysis import ablation, accuracy, cache, locality, sensitivity, strategies, warmstart
-from analysis.output import save_figure, save_table
+from analysis.output import save_figure, save_json, save_table
 from analysis.runs import Bundle, Variant, paper_order, replay_grid, results_frame
 from analysis.traceset import trace_set, trace_sets
 from cachesim.cachefiles import load_cache_file
@@ -374,6 +377,27 @@ def test_figures_main_writes_everything(bundle_root: Path, artifact: Path, tmp_p
         assert {f"{tab}.md", f"{tab}.tex"} <= names
     assert "manifest.json" in names
     assert all(p.exists() for p in written)
+    # captions and the manifest name the traces relative to the output folder, not as this machine lays them out
+    for p in written:
+        if p.suffix in (".md", ".tex", ".json"):
+            assert str(tmp_path) not in p.read_text(), p.name
+    assert "Source: ../traces, 1 evaluation episodes" in (tmp_path / "out" / "tab02_strategies.md").read_text()
+    assert json.loads((tmp_path / "out" / "manifest.json").read_text())["traces"] == "../traces"
+
+
+def test_figures_tables_and_json_get_the_mode_of_any_new_file(tmp_path: Path, strat) -> None:
+    """mkstemp makes 0600 files; what save_* writes is 0666 less the umask (0644 under 022)."""
+    old = os.umask(0o022)
+    try:
+        paths = [*save_figure(strategies.figure8(strategies.hit_miss_frame(strat)), tmp_path, "fig"),
+                 *save_table(strategies.table2(strat), tmp_path, "tab", "T"), save_json({"a": 1}, tmp_path, "m")]
+        os.umask(0o027)
+        paths.append(save_json({"a": 2}, tmp_path, "strict"))
+    finally:
+        os.umask(old)
+    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in paths}
+    assert modes == {"fig.png": 0o644, "fig.pdf": 0o644, "tab.md": 0o644, "tab.tex": 0o644, "m.json": 0o644,
+                     "strict.json": 0o640}
 
 
 def test_cachesim_never_imports_matplotlib() -> None:
