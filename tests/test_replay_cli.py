@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -42,8 +43,12 @@ def test_table_has_a_row_per_strategy(traces: Path, capsys: pytest.CaptureFixtur
     lines = out.splitlines()
     assert lines[0].startswith("3 episodes, delay lognormal")
     assert lines[1].split()[:5] == ["strategy", "SR", "latency", "h", "tokens"]
-    assert [ln.split()[0] for ln in lines[2:]] == ["sync", "parallel", "speculative", "agenticcache"]
+    assert [ln.split()[0] for ln in lines[2:6]] == ["sync", "parallel", "speculative", "agenticcache"]
     assert lines[2].split()[8] == "-"   # no hit rate without a cache
+    assert lines[6] == "" and lines[8].split()[:5] == ["benchmark", "model", "strategy", "n", "SR"]
+    # one benchmark x model here: its four rows, then the four strategies pooled
+    assert [ln.split()[2] for ln in lines[9:]] == ["sync", "parallel", "speculative", "agenticcache"] * 2
+    assert [ln.split()[:2] for ln in lines[13:]] == [["all", "all"]] * 4
 
 
 def test_json_contract_and_byte_identical_reruns(traces: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -129,3 +134,86 @@ def test_prefill_before_the_traces_and_repeated(traces: Path, capsys: pytest.Cap
     assert doc["episodes"] == 3
     assert "train/t0.mcap" in doc["strategies"]["agenticcache"]["config"]["prefill"]
     assert "train2/t0.mcap" in doc["strategies"]["agenticcache"]["config"]["prefill"]
+
+
+@pytest.fixture(scope="module")
+def two_folders(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    from cachesim.synth.generator import generate
+
+    root = tmp_path_factory.mktemp("two")
+    generate("tdw-mat", "gpt-5", 4, 0, root / "mat", train_episodes=1)
+    generate("tdw-cook", "gpt-5-mini", 3, 0, root / "cook")
+    return root / "mat", root / "cook"
+
+
+def test_several_folders_give_a_row_per_benchmark_model_strategy(two_folders, capsys: pytest.CaptureFixture[str]) -> None:
+    """Each group's figures are those of replaying its folder alone: means per episode, a 95 %
+    t interval around them, and latency percentiles; the pooled rows cover every episode."""
+    mat, cook = two_folders
+    code, out, err = run_cli(capsys, str(mat), str(cook), "--strategy", "sync,agenticcache", "--prefill",
+                             str(mat / "train"), "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    keys = [(g["benchmark"], g["model"], g["strategy"]) for g in doc["groups"]]
+    assert keys == [("tdw-mat", "gpt-5", "sync"), ("tdw-mat", "gpt-5", "agenticcache"),
+                    ("tdw-cook", "gpt-5-mini", "sync"), ("tdw-cook", "gpt-5-mini", "agenticcache")]
+    for g in doc["groups"]:
+        folder = mat if g["benchmark"] == "tdw-mat" else cook
+        alone = replay(sorted(folder.glob("*.mcap")), strategy=g["strategy"], seed=0,
+                       prefill=str(mat / "train") if g["strategy"] == "agenticcache" else None).episodes
+        assert g["episodes"] == alone.height
+        tokens = (alone["input_tokens"] + alone["output_tokens"]).cast(pl.Float64)
+        for name, col in (("success", alone["success"]), ("latency_s", alone["latency_s"]), ("tokens", tokens)):
+            assert g[name] == pytest.approx(col.mean(), rel=1e-12)
+            assert g[f"{name}_lo"] <= g[name] <= g[f"{name}_hi"]
+            half = float(col.std()) / math.sqrt(alone.height) * {4: 3.182446305284263, 3: 4.302652729749464}[alone.height]
+            assert g[f"{name}_hi"] - g[name] == pytest.approx(half, rel=1e-9, abs=1e-9)
+        for q in (50, 90, 99):
+            assert g[f"latency_p{q}"] == pytest.approx(float(np.percentile(alone["latency_s"].to_numpy(), q)))
+    assert set(doc["pooled"]) == {"sync", "agenticcache"}
+    assert all(p["episodes"] == 7 for p in doc["pooled"].values())
+    sync = doc["pooled"]["sync"]
+    assert sync["success"] == pytest.approx(doc["strategies"]["sync"]["success_rate"])
+
+
+def test_t_quantiles_and_interval() -> None:
+    from cachesim.report import mean_ci, t_quantile
+
+    table = {1: 12.7062047, 2: 4.3026527, 3: 3.1824463, 4: 2.7764451, 9: 2.2621572, 29: 2.0452296, 120: 1.9799304}
+    for df, t in table.items():
+        assert t_quantile(0.975, df) == pytest.approx(t, abs=1e-6), df
+    mean, lo, hi = mean_ci([1.0, 2.0, 3.0, 4.0])
+    assert mean == 2.5 and hi - mean == pytest.approx(3.1824463 * math.sqrt(5 / 3) / 2, rel=1e-7)
+    assert mean_ci([7.0]) == (7.0, None, None)
+
+
+def test_out_writes_a_run_folder(two_folders, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    mat, cook = two_folders
+    args = (str(mat), str(cook), "--strategy", "sync,agenticcache", "--prefill", str(mat / "train"), "--seed", "3")
+    code, out, err = run_cli(capsys, *args, "--json", "--out", str(tmp_path / "a"), "--events", str(tmp_path / "ev.parquet"))
+    assert code == 0, err
+    run = tmp_path / "a"
+    assert sorted(p.name for p in run.iterdir()) == ["agents.parquet", "config.json", "episodes.parquet",
+                                                      "events.parquet", "groups.parquet", "totals.json"]
+    assert json.loads((run / "totals.json").read_text()) == json.loads(out)
+    config = json.loads((run / "config.json").read_text())
+    assert config["arguments"]["seed"] == 3 and config["arguments"]["prefill"] == [str(mat / "train")]
+    assert config["strategies"]["agenticcache"]["seed"] == 3
+    episodes = pl.read_parquet(run / "episodes.parquet")
+    assert episodes.height == 2 * 7 and episodes.columns[:3] == ["strategy", "benchmark", "model"]
+    assert episodes.filter(pl.col("benchmark") == "tdw-cook")["model"].unique().to_list() == ["gpt-5-mini"]
+    agents = pl.read_parquet(run / "agents.parquet")
+    assert agents.height == 2 * int(episodes.filter(pl.col("strategy") == "sync")["agents"].sum())
+    assert set(agents.columns) >= {"strategy", "benchmark", "model", "agent", "hits"}
+    assert pl.read_parquet(run / "groups.parquet").height == 4 + 2
+    assert pl.read_parquet(run / "events.parquet").equals(pl.read_parquet(tmp_path / "ev.parquet"))
+    # the same arguments write the same bytes; no events file without --events
+    assert run_cli(capsys, *args, "--out", str(tmp_path / "b"))[0] == 0
+    assert run_cli(capsys, *args, "--out", str(tmp_path / "c"))[0] == 0
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == ["agents.parquet", "config.json", "episodes.parquet",
+                                                                   "groups.parquet", "totals.json"]
+    for name in ("agents.parquet", "config.json", "episodes.parquet", "groups.parquet", "totals.json"):
+        assert (tmp_path / "b" / name).read_bytes() == (tmp_path / "c" / name).read_bytes(), name
+    assert not list(tmp_path.glob(".*.tmp"))
+    code, _, err = run_cli(capsys, *args, "--out", str(tmp_path / "b"))
+    assert code == 2 and "--out" in err and "not an empty folder" in err

@@ -1,9 +1,15 @@
 """``cachesim replay TRACES... --strategy sync,parallel,speculative,agenticcache``: Table 2.
 
 Replays every trace with each strategy and prints one row per strategy (success rate, wall-clock
-latency in hours, tokens, cost, cache hit rate), or with ``--json`` one JSON object with a
-``schema_version`` and, under ``strategies``, each strategy's aggregates and resolved
-configuration. The same arguments and seed print the same bytes.
+latency in hours, tokens, cost, cache hit rate), then one row per benchmark x model x strategy
+(and each strategy pooled) with the mean per episode of success, latency and tokens, their 95 %
+confidence intervals over episodes and the p50/p90/p99 of per-episode latency
+(:mod:`cachesim.report`). ``--json`` prints one JSON object with a ``schema_version``, under
+``strategies`` each strategy's aggregates and resolved configuration, under ``groups`` and
+``pooled`` the same rows. ``--out DIR`` writes a run folder: ``config.json`` (the arguments and
+each strategy's resolved configuration), ``totals.json`` (the JSON object), ``episodes.parquet``,
+``agents.parquet``, ``groups.parquet`` and, with ``--events``, ``events.parquet``. The same
+arguments and seed print and write the same bytes.
 """
 
 from __future__ import annotations
@@ -11,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 import polars as pl
@@ -56,6 +63,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--prices", default=None, metavar="FILE", help="JSON {model: [usd_in_per_1M, usd_out_per_1M]} added to the defaults")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--events", default=None, metavar="OUT.parquet", help="write the per-decision event log of every strategy")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="write a run folder: config.json, totals.json, episodes/agents/groups.parquet "
+                        "(and events.parquet with --events); DIR must not exist or be empty")
     p.set_defaults(func=run)
 
 
@@ -95,6 +105,89 @@ def table2(rows: dict[str, dict[str, Any]], has_cache: dict[str, bool]) -> str:
     return "\n".join([fmt(head), *map(fmt, body)])
 
 
+def _ci(mean: float, lo: float | None, hi: float | None, fmt: str) -> tuple[str, str]:
+    return fmt.format(mean), "-" if lo is None or hi is None else "±" + fmt.format((hi - lo) / 2)
+
+
+def groups_table(rows: list[dict[str, Any]]) -> str:
+    """The per-group rows as text: means per episode with the half-width of their 95 % interval
+    (the t interval is symmetric), and latency percentiles in seconds."""
+    head = ("benchmark", "model", "strategy", "n", "SR", "±", "latency s", "±", "tokens", "±",
+            "p50 s", "p90 s", "p99 s")
+    body = []
+    for r in rows:
+        body.append((
+            r["benchmark"] or "all", r["model"] or "all", r["strategy"], str(r["episodes"]),
+            *_ci(r["success"], r["success_lo"], r["success_hi"], "{:.3f}"),
+            *_ci(r["latency_s"], r["latency_s_lo"], r["latency_s_hi"], "{:,.0f}"),
+            *_ci(r["tokens"], r["tokens_lo"], r["tokens_hi"], "{:,.0f}"),
+            *(f"{r[f'latency_p{q}']:,.0f}" for q in (50, 90, 99)),
+        ))
+    widths = [max(len(x[k]) for x in [head, *body]) for k in range(len(head))]
+
+    def fmt(r: tuple[str, ...]) -> str:
+        return "  ".join(c.ljust(w) if k < 3 else c.rjust(w) for k, (c, w) in enumerate(zip(r, widths, strict=True)))
+
+    return "\n".join([fmt(head), *map(fmt, body)])
+
+
+def _frames(results: dict[str, Any], models: list[str]) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """Every strategy's per-episode and per-agent frames in one each, with ``strategy`` and
+    ``model`` (the planner queried: ``--model`` or each trace's own) in front."""
+    eps, agents = [], []
+    for n, r in results.items():
+        e = r.episodes.with_columns(pl.lit(n).alias("strategy"), pl.Series("model", models))
+        eps.append(e.select("strategy", "benchmark", "model", *[c for c in e.columns if c not in ("strategy", "benchmark", "model")]))
+        per_ep = e.select("episode", "benchmark", "model")
+        a = r.summary.join(per_ep, on="episode", how="left", maintain_order="left").with_columns(pl.lit(n).alias("strategy"))
+        agents.append(a.select("strategy", "benchmark", "model", *[c for c in a.columns if c not in ("strategy", "benchmark", "model")]))
+    return pl.concat(eps), pl.concat(agents)
+
+
+def _stats(episodes: pl.DataFrame) -> pl.DataFrame:
+    """Rows per benchmark x model x strategy, then each strategy pooled (benchmark and model null)."""
+    from cachesim.report import episode_stats
+
+    keys = ["benchmark", "model", "strategy"]
+    first_seen = [pl.col(c).replace_strict({v: k for k, v in enumerate(dict.fromkeys(episodes[c].to_list()))},
+                                           return_dtype=pl.Int64) for c in keys]
+    groups = episode_stats(episodes, keys).sort(first_seen)   # traces' order, then --strategy's
+    pooled = episode_stats(episodes, ["strategy"]).with_columns(
+        pl.lit(None, dtype=pl.String).alias("benchmark"), pl.lit(None, dtype=pl.String).alias("model"))
+    return pl.concat([groups, pooled.select(groups.columns)])
+
+
+def write_run_folder(out: str, config: dict[str, Any], doc: dict[str, Any], frames: dict[str, pl.DataFrame]) -> Path:
+    """Write the run folder ``out`` whole or not at all: every file goes into a temporary folder
+    beside it, renamed to ``out`` at the end. ``out`` must not exist, or be an empty folder."""
+    import os
+    import tempfile
+
+    final = Path(out)
+    if final.exists() and (not final.is_dir() or any(final.iterdir())):
+        raise ConfigError(f"--out {out}: exists and is not an empty folder; give a new folder for each run")
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
+    try:
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)
+        for name, obj in (("config", config), ("totals", doc)):
+            (tmp / f"{name}.json").write_text(json.dumps(obj, sort_keys=True, indent=2, allow_nan=False) + "\n",
+                                              encoding="utf-8")
+        for name, frame in frames.items():
+            frame.write_parquet(tmp / f"{name}.parquet")
+        if final.exists():
+            final.rmdir()
+        os.replace(tmp, final)
+    except BaseException:
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return final
+
+
 def run(args: argparse.Namespace) -> int:
     from cachesim.replay import replay
     from cachesim.strategies import STRATEGIES
@@ -125,26 +218,45 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed, prefill=args.prefill if uses_policy else None, engine=engine, prices=prices,
             target_model=args.model, record_events=bool(args.events),
         )
+    events = None
     if args.events:
         frames = [r.events.with_columns(pl.lit(n).alias("strategy")).select("strategy", *r.events.columns)
                   for n, r in results.items() if r.events.height]
-        (pl.concat(frames) if frames else pl.DataFrame()).write_parquet(args.events)
+        events = pl.concat(frames) if frames else pl.DataFrame()
+        events.write_parquet(args.events)
     totals = {n: r.totals for n, r in results.items()}
+    models = [args.model or ep.info.planner_model for ep in episodes]
+    per_episode, per_agent = _frames(results, models)
+    stats = _stats(per_episode)
+    rows = stats.to_dicts()
+    doc = {
+        "schema_version": SCHEMA_VERSION,
+        "traces": list(args.traces),
+        "episodes": len(episodes),
+        "seed": args.seed,
+        "delay": args.delay,
+        "blocking": args.blocking,
+        "keys": list(AGGREGATE_KEYS),
+        "strategies": {n: r.to_json() for n, r in results.items()},
+        "groups": [r for r in rows if r["benchmark"] is not None],
+        "pooled": {r["strategy"]: {k: v for k, v in r.items() if k not in ("benchmark", "model", "strategy")}
+                   for r in rows if r["benchmark"] is None},
+    }
+    if args.out:
+        config = {"arguments": {k: v for k, v in sorted(vars(args).items()) if k not in ("func", "json", "out")},
+                  "strategies": {n: r.config for n, r in results.items()}}
+        frames = {"episodes": per_episode, "agents": per_agent, "groups": stats}
+        if events is not None:
+            frames["events"] = events
+        write_run_folder(args.out, config, doc, frames)
     if args.json:
-        doc = {
-            "schema_version": SCHEMA_VERSION,
-            "traces": list(args.traces),
-            "episodes": len(episodes),
-            "seed": args.seed,
-            "delay": args.delay,
-            "blocking": args.blocking,
-            "keys": list(AGGREGATE_KEYS),
-            "strategies": {n: r.to_json() for n, r in results.items()},
-        }
         json.dump(doc, sys.stdout, sort_keys=True, indent=2, allow_nan=False)
         sys.stdout.write("\n")
         return 0
     has_cache = {n: bool(results[n].config.get("policy")) for n in names}
     print(f"{len(episodes)} episodes, delay {args.delay}, blocking {args.blocking}, seed {args.seed}")
     print(table2(totals, has_cache))
+    print()
+    print("per episode: mean ± half-width of the 95 % confidence interval over episodes; latency percentiles")
+    print(groups_table(rows))
     return 0
