@@ -138,13 +138,8 @@ def trial_schema(trials: list[Trial]) -> dict[str, pl.DataType]:
     differently by two trials gets the type that holds both): reserved in the results folder so
     every part has them all, null where a knob does not apply."""
     out: dict[str, pl.DataType] = {}
-    for t in trials:
-        for name, _, dtype in t.columns:
-            d = DTYPES[dtype]
-            if name not in out:
-                out[name] = d
-            elif out[name] != d:
-                out = unify_schemas(out, {name: d})
+    for name, dtype in sorted({(name, dtype) for t in trials for name, _, dtype in t.columns}):
+        out = unify_schemas(out, {name: DTYPES[dtype]}) if name in out else {**out, name: DTYPES[dtype]}
     return out
 
 
