@@ -1,4 +1,6 @@
-"""Every figure and table of the paper that cachesim reproduces, from the bundled traces.
+"""Every figure and table of the paper that cachesim reproduces, from the bundled traces:
+Figures 4, 5, 8, 9 and 10, Tables 2-6, a locality table and a latency-scaling figure and table
+(not Figure 2 or Table 1).
 
     python -m analysis.figures figures/ [--traces traces] [--artifact DIR] [--limit N] [--seed 0]
                                         [--fidelity docs/fidelity.md] [--fidelity-corpus DIR]
