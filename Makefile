@@ -12,6 +12,7 @@ EXTRAS ?= dev
 $(STAMP): pyproject.toml $(VENV)/.extras-$(EXTRAS)
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "cachesim needs Python >= 3.11; set PYTHON=python3.11")'
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV) || { $(PYTHON) -m pip install --quiet --user virtualenv && $(PYTHON) -m virtualenv $(VENV); }
+	@echo "installing cachesim with the '$(EXTRAS)' extras into $(VENV) (pip, quiet; the first time takes a few minutes: the dev extras are about 1 GB)"
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[$(EXTRAS)]'
 	@touch $(STAMP)
