@@ -58,6 +58,18 @@ def test_committed_without_outputs(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", NAMES)
+def test_writes_to_its_own_folder_not_figures(name: str) -> None:
+    """Run by hand (no CACHESIM_FIGURES), a notebook writes under notebooks/out: a few-episode
+    figure must not replace what `make figures` wrote in figures/ (and leave its manifest stale)."""
+    import json
+
+    code = "\n".join("".join(c["source"]) for c in json.loads((NOTEBOOKS / name).read_text())["cells"]
+                     if c["cell_type"] == "code")
+    assert "figures" not in code.replace("CACHESIM_FIGURES", ""), f"{name} names the figures/ folder"
+    assert 'os.environ.get("CACHESIM_FIGURES", "out")' in code, f"{name}: OUT should default to notebooks/out"
+
+
+@pytest.mark.parametrize("name", NAMES)
 def test_notebook_runs(name: str, traces: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     nbformat = _require("nbformat")
     nbclient = _require("nbclient")
