@@ -247,6 +247,15 @@ def test_without_minigrid_the_command_says_how_to_install(monkeypatch: pytest.Mo
     assert not list(tmp_path.iterdir())
 
 
+def test_the_install_hint_works_from_a_checkout() -> None:
+    """cachesim is not on PyPI: the hint installs the checkout with an extra it declares."""
+    import tomllib
+
+    extras = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    assert INSTALL_HINT == "pip install -e '.[envs]'" and "envs" in extras
+    assert any(d.startswith("minigrid") for d in extras["envs"])
+
+
 def test_bundle_is_small_and_bit_identical(minigrid: None, tmp_path: Path) -> None:
     first = bundle_babyai(tmp_path / "a")
     second = bundle_babyai(tmp_path / "b")

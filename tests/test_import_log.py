@@ -401,7 +401,7 @@ def _otlp_file(path: Path, *, episodes: int = 1, bad_tokens: bool = False) -> No
     agent 'scout' with a chat span each, and one orphan chat span of agent 'helper'; times set
     explicitly (ns), encoded by the OTLP exporter's encoder, written one request per line with
     hex ids as the collector's file exporter does."""
-    trace_sdk = pytest.importorskip("opentelemetry.sdk.trace", reason="needs the test extra: pip install 'cachesim[test]'")
+    trace_sdk = pytest.importorskip("opentelemetry.sdk.trace", reason="needs the test extra: pip install -e '.[test]'")
     encoder = pytest.importorskip("opentelemetry.exporter.otlp.proto.common.trace_encoder")
     from google.protobuf.json_format import MessageToDict
     from opentelemetry.sdk.resources import Resource

@@ -1,6 +1,6 @@
 """The Ray executor gives the rows of the local one (a local Ray with 2 CPUs).
 
-Runs when Ray is installed (``pip install 'cachesim[ray]'``); skipped otherwise, except under
+Runs when Ray is installed (``pip install -e '.[ray]'``); skipped otherwise, except under
 CI (``CI=true``), which installs the extra and must not skip this.
 """
 
@@ -21,8 +21,8 @@ from cachesim.synth.generator import generate
 def ray_available() -> None:
     if importlib.util.find_spec("ray") is None:
         if os.environ.get("CI") == "true":
-            pytest.fail("ray is not installed (CI installs the cachesim[ray] extra; this test must run there)")
-        pytest.skip("ray is not installed (pip install 'cachesim[ray]')")
+            pytest.fail("ray is not installed (CI installs the ray extra; this test must run there)")
+        pytest.skip("ray is not installed (pip install -e '.[ray]')")
 
 
 def test_ray_rows_equal_local_rows(ray_available: None, tmp_path: Path) -> None:

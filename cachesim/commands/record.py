@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "babyai", help="BabyAI levels (minigrid) planned by BabyAIBot",
         description="Record BabyAI episodes planned by minigrid's BabyAIBot: every change of the bot's "
                     "active subgoal is a decision; the LLM calls are simulated from the named model's "
-                    "preset (and say so in each episode's provenance). Needs pip install 'cachesim[envs]'.")
+                    "preset (and say so in each episode's provenance). Needs pip install -e '.[envs]' in the cachesim checkout.")
     b.add_argument("--level", action="append", metavar="LEVEL",
                    help="a BabyAI level id that minigrid registers (repeat for several); "
                         "default BabyAI-BossLevel-v0")

@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="results folder (default: sweeps/<sweep name>)")
     p.add_argument("--executor", choices=("local", "ray"), default="local",
-                   help="local: a process pool on this machine (default); ray: Ray (pip install 'cachesim[ray]')")
+                   help="local: a process pool on this machine (default); ray: Ray (pip install -e '.[ray]' in the checkout)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes (default: every core; with --address: the cluster's CPUs)")
     p.add_argument("--address", default=None, metavar="ADDR",

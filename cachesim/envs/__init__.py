@@ -2,7 +2,7 @@
 
 Synthetic traces say what our own task models say; these modules run environments that no one
 here wrote, with their own planners, and record every high-level planning decision. Each
-environment is an optional extra (``pip install 'cachesim[envs]'``): nothing here imports it
+environment is an optional extra (``pip install -e '.[envs]'`` in the checkout; cachesim is not on PyPI): nothing here imports it
 until a recording starts, so cachesim imports and runs without it.
 
 * :mod:`cachesim.envs.babyai`: the BabyAI levels of ``minigrid`` planned by its ``BabyAIBot``.
@@ -20,7 +20,9 @@ from types import ModuleType
 from cachesim.errors import ConfigError
 
 EXTRA = "envs"
-INSTALL_HINT = f"pip install 'cachesim[{EXTRA}]'"
+INSTALL_HINT = f"pip install -e '.[{EXTRA}]'"
+"""How to install the extra, run in the cachesim checkout (cachesim is not on PyPI, so
+``cachesim[envs]`` names nothing pip can find)."""
 
 
 class MissingExtraError(ConfigError):
@@ -34,5 +36,5 @@ def import_extra(module: str, purpose: str) -> ModuleType:
     except ImportError as exc:
         raise MissingExtraError(
             f"{purpose} needs the {module.split('.')[0]!r} package, which is not installed "
-            f"({exc}); install the optional extra: {INSTALL_HINT}"
+            f"({exc}); install the optional extra: {INSTALL_HINT} (in the cachesim checkout)"
         ) from None

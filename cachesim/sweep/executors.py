@@ -120,7 +120,7 @@ class RayExecutor:
         try:
             import ray
         except ImportError:
-            raise ConfigError("the ray executor needs Ray: pip install 'cachesim[ray]'") from None
+            raise ConfigError("the ray executor needs Ray: pip install -e '.[ray]' in the cachesim checkout") from None
         self.ray = ray
         self.started = False
         if not ray.is_initialized():
