@@ -6,7 +6,8 @@ Replays every ``traces/<benchmark>/<model>/`` folder of the bundled traces as a 
 ``cachesim.replay()`` once per folder, the episodes already in memory and the warm start given as
 the folder's training episodes (``train/``). ``first`` is the first pass of the process (it loads
 or compiles the kernel and builds the episodes' arrays and warm starts); ``best`` the fastest of
-``--repeat`` further passes with the event log, ``no log`` without it. The reference, measured in
+``--repeat`` further passes with the event log, ``no log`` without it, each beside the median of
+those passes and their spread (slowest / fastest - 1). The reference, measured in
 the same run, is the engine alone: the same replays as calls of
 :func:`cachesim.engine.replay_lanes` per episode, one :class:`~cachesim.engine.LaneSet` per
 folder as ``replay()`` builds (the compiled kernel and its per-call preparation, without
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -67,6 +69,20 @@ def compile_times(strategy: str, folder: Path) -> tuple[float, float]:
     return first, later
 
 
+def repeat_stats(times: list[float]) -> tuple[float, float, float]:
+    """The fastest and the median of repeated timings, and their spread (slowest / fastest - 1):
+    the best is what other load disturbs least, the median and spread say how far one run can
+    be from it (20-40 % on a shared 2-core machine)."""
+    if not times or min(times) <= 0:
+        raise ValueError(f"repeat_stats needs positive timings; got {times!r}")
+    return min(times), statistics.median(times), max(times) / min(times) - 1.0
+
+
+def _rates(n: int, times: list[float]) -> str:
+    best, median, spread = repeat_stats(times)
+    return f"{n / best:10,.0f} {n / median:10,.0f} {spread:6.0%}"
+
+
 def main(argv: list[str] | None = None) -> int:
     import cachesim
     from cachesim.engine import LaneSet, replay_lanes
@@ -89,9 +105,11 @@ def main(argv: list[str] | None = None) -> int:
                   "later process (one episode replayed included)", flush=True)
     groups = _groups()
     n_eps = sum(len(ev) for ev, _ in groups)
-    print(f"{n_eps} episodes from {len(groups)} bundled folders; delay {args.delay}; best of {args.repeat}")
-    print(f"{'strategy':13s} {'decisions':>9s} {'first/s':>10s} {'best/s':>10s} {'no log/s':>10s} "
-          f"{'engine/s':>10s} {'ratio':>6s} {'goal/s':>10s}")
+    print(f"{n_eps} episodes from {len(groups)} bundled folders; delay {args.delay}; best, median and spread "
+          f"(slowest / fastest - 1) of {args.repeat} passes")
+    print(f"{'strategy':13s} {'decisions':>9s} {'first/s':>10s} {'best/s':>10s} {'median/s':>10s} {'spread':>6s} "
+          f"{'no log/s':>10s} {'median/s':>10s} {'spread':>6s} {'engine/s':>10s} {'median/s':>10s} {'spread':>6s} "
+          f"{'ratio':>6s} {'goal/s':>10s}")
     for name in names:
         print(f"[replay {name}] start", flush=True)
 
@@ -105,8 +123,8 @@ def main(argv: list[str] | None = None) -> int:
             return time.perf_counter() - t0, n
 
         first, n = user()
-        best = min(user()[0] for _ in range(args.repeat))
-        nolog = min(user(False)[0] for _ in range(args.repeat))
+        logged = [user()[0] for _ in range(args.repeat)]
+        unlogged = [user(False)[0] for _ in range(args.repeat)]
         jobs = []
         for ev, train in groups:
             warm = resolve_warm_start(train, 2) if name == "agenticcache" and train else None
@@ -121,9 +139,10 @@ def main(argv: list[str] | None = None) -> int:
                     replay_lanes(data, lanes)
             return time.perf_counter() - t0
 
-        kern = min(kernel() for _ in range(args.repeat))
-        print(f"{name:13s} {n:9d} {n / first:10,.0f} {n / best:10,.0f} {n / nolog:10,.0f} {n / kern:10,.0f} "
-              f"{kern / nolog:6.2f} {GOAL.get(name, 0):10,d}", flush=True)
+        kernels = [kernel() for _ in range(args.repeat)]
+        cols = " ".join(_rates(n, t) for t in (logged, unlogged, kernels))
+        print(f"{name:13s} {n:9d} {n / first:10,.0f} {cols} {min(kernels) / min(unlogged):6.2f} "
+              f"{GOAL.get(name, 0):10,d}", flush=True)
         print(f"[replay {name}] end", flush=True)
     return 0
 
