@@ -13,12 +13,13 @@ import sys
 import time
 from dataclasses import replace
 
+from cachesim.commands import COMMANDS
 from cachesim.errors import ConfigError
 from cachesim.llm_models import MODELS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("record", help="record episodes of a third-party environment as traces",
+    p = sub.add_parser("record", help=COMMANDS["record"],
                        description="Run a third-party embodied environment with its own planner and "
                                    "write one v1 MCAP trace per episode.")
     sources = p.add_subparsers(dest="source", metavar="SOURCE")
@@ -27,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "babyai", help="BabyAI levels (minigrid) planned by BabyAIBot",
         description="Record BabyAI episodes planned by minigrid's BabyAIBot: every change of the bot's "
                     "active subgoal is a decision; the LLM calls are simulated from the named model's "
-                    "preset (and say so in each episode's provenance). Needs pip install 'cachesim[envs]'.")
+                    "preset (and say so in each episode's provenance). Needs pip install -e '.[envs]' in the cachesim checkout.")
     b.add_argument("--level", action="append", metavar="LEVEL",
                    help="a BabyAI level id that minigrid registers (repeat for several); "
                         "default BabyAI-BossLevel-v0")
