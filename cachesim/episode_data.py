@@ -31,7 +31,10 @@ def latency_family(benchmark: str) -> str:
 
 @dataclass
 class EpisodeData:
-    """Integer view of one episode's reference run (see the module docstring).
+    """Integer view of one episode's reference run (see the module docstring). With a
+    continuation (format 1.3) the rows are the continued run's: the plans running at the budget
+    to their true ends, then the decisions past it, which only a strategy that spends fewer steps
+    than the recorded planner reaches within the budget.
 
     Per row: ``agent_of`` (agent index), ``ptype`` (plan type id), ``start``/``end``/``dur``
     (environment steps), ``gap`` (steps between the agent's previous plan's end, or step 0, and
@@ -82,6 +85,9 @@ class EpisodeData:
     field_sizes: dict[str, int] = field(default_factory=dict)
     productive: list[bool] = field(default_factory=list)
     """Per row; empty means every decision was productive (an EpisodeData built by hand)."""
+    reaches_goal: bool = True
+    """Whether serving every row finishes the task: the recorded run succeeded, or its
+    continuation past the budget did (format 1.3)."""
     oracle: list[tuple[int, int, int, int]] = field(default_factory=list)
     """Per row, the part of its calls a central oracle made (purpose ``oracle``): ``(calls, input
     tokens, output tokens, latency us)``; empty means none did."""
@@ -102,7 +108,7 @@ class EpisodeData:
     @classmethod
     def from_episode(cls, ep: Episode) -> EpisodeData:
         info = ep.info
-        d = ep.decisions
+        d = ep.decisions if ep.continued_decisions is None else ep.continued_decisions
         n = d.height
         n_agents = len(info.agents)
         n_types = len(info.plan_types)
@@ -159,7 +165,7 @@ class EpisodeData:
         out_tok = [0] * n
         rec_lat_us = [0] * n
         oracle = [[0, 0, 0, 0] for _ in range(n)]
-        calls = ep.llm_calls
+        calls = ep.llm_calls if ep.continued_calls is None else ep.continued_calls
         row_of_index: list[dict[int, int]] = [dict() for _ in range(n_agents)]
         for r in range(n):
             row_of_index[agent_of[r]][index[r]] = r
@@ -227,10 +233,11 @@ class EpisodeData:
             agent_of=agent_of, ptype=ptype, start=start, end=end, dur=dur, gap=gap, subgoals=subgoals,
             productive=[bool(x) for x in productive],
             avail=avail, avail_types=avail_types, n_calls=n_calls, in_tok=in_tok, out_tok=out_tok, rec_lat_us=rec_lat_us,
-            event_after=event_after, meta=ep.metadata_array(), type_durs=type_durs, call_latencies_us=call_lat,
+            event_after=event_after, meta=ep.metadata_array(d), type_durs=type_durs, call_latencies_us=call_lat,
             roles=[a.role for a in info.agents], sps_us=sps_us, budget=int(info.step_budget),
             family=latency_family(info.benchmark), planner_model=info.planner_model,
             fallback_in=fallback_in, fallback_out=fallback_out, subgoals_ref=int(sum(subgoals)),
+            reaches_goal=info.success or (info.continuation is not None and info.continuation.success),
             fraction_success=info.success_rule == "fraction",
             median_dur=float(np.median([x for x in dur if x > 0])) if any(x > 0 for x in dur) else 0.0,
             field_sizes={f.name: f.size_bytes for f in info.metadata_fields},

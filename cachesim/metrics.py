@@ -16,7 +16,9 @@ Definitions (``docs/model.md`` states them in prose):
   the plan execution accuracy over steps (:func:`accuracy_over_steps`).
 * ``success``: the reference sub-goals completed within the step budget, under the episode's
   ``success_rule``: ``fraction`` (TDW-MAT) the finished fraction of its sub-goals, ``all``
-  1.0 or 0.0; ``reference_success`` is the trace's own score under the same rule.
+  1.0 when every reference decision was served and they finish the task (the recorded run
+  succeeded, or its continuation past the budget did, format 1.3), else 0.0;
+  ``reference_success`` is the trace's own score under the same rule.
 * ``cache_entries`` (at the end) and ``cache_entries_max`` (the most it held at any decision
   or at the end); ``footprint_bytes`` = entries x (4 + sum of the filter fields' ``size_bytes``).
 
@@ -167,7 +169,7 @@ class Metrics:
                 success[i] = credited[i] / info.subgoals_total if info.subgoals_total else 0.0
             else:
                 complete = credited[i] >= d.subgoals_ref and (d.subgoals_ref > 0 or rows_left[i] == 0)
-                success[i] = 1.0 if (info.success and complete) else 0.0
+                success[i] = 1.0 if (d.reaches_goal and complete) else 0.0
         end_us = np.array([r.s[S.END_US] for r in self.results], dtype=np.int64)
         self._parts = (sc, fp, floats, end_us, end_step)
         core = {

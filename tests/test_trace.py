@@ -372,7 +372,7 @@ def test_the_writer_records_progress_purposes_end_step_and_the_sync_wall_clock(t
             w.llm_call("bob", step=0, latency_s=1, input_tokens=1, output_tokens=1, model="m", plan="x", purpose="chat")
         w.finish(success=False, subgoals_done=1, end_step=12)
     ep = read_episode(tmp_path / "e.mcap")
-    assert ep.info.format_version == S.FORMAT_VERSION == "1.2"
+    assert ep.info.format_version == S.FORMAT_VERSION == "1.3"
     assert ep.decisions["productive"].to_list() == [False, True, False]  # bob's canceled plan: the default
     assert ep.llm_calls["purpose"].to_list() == ["oracle", "plan"]
     assert (ep.info.end_step, ep.info.wall_clock_us) == (12, 12 * 500_000 + 1_500_000 + 250_000)

@@ -11,7 +11,7 @@ from cachesim.errors import ConfigError
 from cachesim.llm_models import MODELS
 from cachesim.synth import benchmark_names
 from cachesim.synth.bundle import PRESETS, build_bundle
-from cachesim.synth.generator import generate
+from cachesim.synth.generator import CONTINUATION, generate
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,6 +36,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output directory")
     p.add_argument("--train-episodes", type=int, default=0, metavar="N",
                    help="training episodes for cache prefill, written to OUT/train (default 0)")
+    p.add_argument("--continuation", type=float, default=CONTINUATION, metavar="BUDGETS",
+                   help="continue an evaluation episode that runs out of budget to BUDGETS x its step budget "
+                        f"(format 1.3: what its planner would have done with more budget, so that a strategy "
+                        f"spending fewer steps can finish the task; 0: do not; default {CONTINUATION:g})")
     p.set_defaults(func=run)
 
 
@@ -43,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise ConfigError(f"--seed must be >= 0; got {args.seed}")
     if args.preset is not None:
-        cfg = dataclasses.replace(PRESETS[args.preset], seed=args.seed)
+        cfg = dataclasses.replace(PRESETS[args.preset], seed=args.seed, continuation=args.continuation)
         paths = build_bundle(args.out, cfg, benchmarks=[args.benchmark] if args.benchmark else None)
         n_train = sum(1 for p in paths if p.parent.name == "train")
         print(f"wrote {len(paths) - n_train} evaluation and {n_train} training episodes (preset {args.preset}, "
@@ -52,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     if args.benchmark is None:
         raise ConfigError("--benchmark is required without --preset")
     paths = generate(args.benchmark, args.model, args.episodes, args.seed, args.out,
-                     train_episodes=args.train_episodes)
+                     train_episodes=args.train_episodes, continuation=args.continuation)
     for path in paths:
         print(path)
     n_train = args.train_episodes

@@ -463,7 +463,13 @@ def finish_agent(j, a):
 
 
 def decide(j, a):
+    """Agent ``a`` decides its next plan, unless its rows are done or the step budget is spent
+    (at step ``S[BUDGET]`` the episode is over: no plan starts there)."""
     if j.A[a, A.PENDING] >= j.A[a, A.ROW_END]:
+        finish_agent(j, a)
+        return
+    if step_now(j) >= j.S[S.BUDGET]:
+        j.S[S.BY_BUDGET] = 1
         finish_agent(j, a)
         return
     S_on_decision(j, a)

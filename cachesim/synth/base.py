@@ -93,7 +93,9 @@ class EpisodeModel(Protocol):
         ...
 
     # Optional: ``step_budget`` (int), the episode's own budget when it is not the profile's
-    # (BEHAVIOR-1K: twice the episode's ground-truth steps).
+    # (BEHAVIOR-1K: twice the episode's ground-truth steps); ``continue_to(step)``, called when a
+    # failed episode is continued past its budget (format 1.3), for a model that stops its
+    # planner at the budget itself: let it plan on to ``step``.
 
 
 @dataclass(frozen=True)

@@ -483,6 +483,10 @@ class Behavior1kEpisode(JointDecisionModel):
 
     # -- JointDecisionModel hooks -----------------------------------------------------------
 
+    def continue_to(self, step: int) -> None:
+        """Plan on past the budget to ``step`` (the generator's continuation of a failed task)."""
+        self.limit = max(self.limit, int(step))
+
     @property
     def task_complete(self) -> bool:
         return self.world.current() is None

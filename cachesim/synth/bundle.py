@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cachesim.synth import benchmark_names
-from cachesim.synth.generator import generate
+from cachesim.synth.generator import CONTINUATION, generate
 
 BUNDLE_MODELS: tuple[str, ...] = ("gpt-5", "gpt-5-mini", "gpt-5-nano")
 TRAIN_EPISODES: dict[str, int] = {"tdw-mat": 4, "tdw-cook": 2, "tdw-game": 1, "behavior-1k": 4}
@@ -35,6 +35,8 @@ class BundleConfig:
 
     eval_episodes: int | dict[str, int] = 5
     seed: int = 0
+    continuation: float = CONTINUATION
+    """How far failed evaluation episodes are continued, in budgets (format 1.3; 0: not at all)."""
     models: tuple[str, ...] = BUNDLE_MODELS
     train_episodes: dict[str, int] = field(default_factory=lambda: dict(TRAIN_EPISODES))
     default_train_episodes: int = 2
@@ -65,7 +67,8 @@ def build_bundle(out_dir: str | Path, cfg: BundleConfig | None = None,
         n_train = cfg.train_episodes.get(bench, cfg.default_train_episodes)
         for model in cfg.models:
             folder = root / bench / model
-            paths = generate(bench, model, cfg.eval_for(bench), cfg.seed, folder, train_episodes=n_train)
+            paths = generate(bench, model, cfg.eval_for(bench), cfg.seed, folder, train_episodes=n_train,
+                             continuation=cfg.continuation)
             keep = set(paths)
             for sub in (folder, folder / "train"):
                 for stale in sub.glob("*.mcap"):

@@ -47,16 +47,23 @@ import numpy as np
 from cachesim.errors import CachesimError, ConfigError
 from cachesim.llm_models import ModelPreset, get_model
 from cachesim.synth.base import BenchmarkProfile, EpisodeModel, PlanChoice
-from cachesim.trace.episode import OUTCOMES, US_PER_S, Agent, EpisodeInfo
+from cachesim.trace.episode import OUTCOMES, US_PER_S, Agent, Continuation, EpisodeInfo
 from cachesim.trace.writer import TraceWriter
 
 GENERATOR_NAME = "cachesim.synth"
-GENERATOR_VERSION = "2.0"
+GENERATOR_VERSION = "2.1"
 """Bump when the same seed would produce different episodes (any change to a profile's task
 model or to this module's draws)."""
 
 SPLITS: dict[str, int] = {"eval": 0, "train": 1}
 """Episode splits and the seed-stream key of each; ``train`` episodes are for cache prefill."""
+
+CONTINUATION = 4.0
+"""How far an evaluation episode that runs out of budget is continued (format 1.3), in budgets:
+its planner runs on to ``CONTINUATION x step_budget`` steps, or until the task is done. A
+strategy that spends fewer steps than the recorded planner (skipping its unproductive
+decisions) then continues on what the planner would have done next, instead of running out of
+reference; the run within the budget is unchanged by it."""
 
 _MAX_SAME_STEP = 64
 """Decisions one agent may make at one step before a profile is declared stuck."""
@@ -128,6 +135,10 @@ class SimEpisode:
     wall_clock_us: int = 0
     """The generator's own clock at the end: ``end_step`` steps plus every call's latency, in
     integer microseconds (the episode record's ``wall_clock_us``)."""
+    continued_decisions: tuple[SimDecision, ...] | None = None
+    """With a continuation (``info.continuation``): every decision of the continued run;
+    ``decisions`` and ``calls`` are the run within the budget."""
+    continued_calls: tuple[SimCall, ...] | None = None
 
     def plan_types(self, agent: str) -> list[str]:
         """The plan types ``agent`` executed, in order."""
@@ -206,14 +217,43 @@ class _Run:
         heapq.heappush(self.heap, (step, priority, self.seq, item))
         self.seq += 1
 
-    def play(self) -> None:
+    def play(self, horizon: int = 0) -> None:
+        """Run the episode to its budget; a failed one, on to step ``horizon`` (the continuation),
+        after the run within the budget is recorded as it would be without one."""
         budget = self.budget
         for agent in self.agents:
             self.decide(agent, 0)
+        deferred: list[str] = []
+        self.done_at = self.loop(budget, deferred)
+        self.wall_clock_us = self.clock.us(self.end_step)
+        self.subgoals_in_budget = int(self.episode.subgoals_done)
+        self.within: tuple[list[SimDecision], list[SimCall]] | None = None
+        if self.done_at is None and horizon > budget:
+            keep = len(self.decisions)
+            for agent, run in self.running.items():
+                self.record(agent, run, min(run.end, self.end_step), "canceled", 0, productive=False)
+            self.within = (self.decisions[:], self.calls[:])
+            del self.decisions[keep:]
+            extend = getattr(self.episode, "continue_to", None)
+            if extend is not None:
+                extend(horizon)
+            for agent in deferred:
+                self.decide(agent, budget)
+            done = self.loop(horizon, None)
+            self.continued_to = done if done is not None else horizon
+        stop = self.end_step if self.within is None else self.continued_to
+        for agent in list(self.running):
+            run = self.running.pop(agent)
+            self.record(agent, run, min(run.end, stop), "canceled", 0, productive=False)
+
+    def loop(self, limit: int, deferred: list[str] | None) -> int | None:
+        """Process events and plan ends up to step ``limit`` (no decision at it: an agent whose
+        plan ends there goes to ``deferred``); returns the step the task was done at, or None."""
         while self.heap:
-            step, _, _, item = heapq.heappop(self.heap)
-            if step > budget:
-                break
+            step = self.heap[0][0]
+            if step > limit:
+                return None
+            _, _, _, item = heapq.heappop(self.heap)
             if not isinstance(item, tuple):
                 self.apply_event(item, step)
                 continue
@@ -223,13 +263,14 @@ class _Run:
                 continue
             self.end(agent, step)
             if self.episode.done:
-                self.end_step = step
-                break
-            if step < budget:
+                if deferred is not None:
+                    self.end_step = step
+                return step
+            if step < limit:
                 self.decide(agent, step)
-        for agent in list(self.running):
-            run = self.running.pop(agent)
-            self.record(agent, run, min(run.end, self.end_step), "canceled", 0, productive=False)
+            elif deferred is not None:
+                deferred.append(agent)
+        return None
 
     def decide(self, agent: str, step: int) -> None:
         last_step, count = self.same_step.get(agent, (-1, 0))
@@ -311,8 +352,12 @@ class _Run:
 
 
 def simulate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: int, episode_index: int,
-                     split: str = "eval") -> SimEpisode:
-    """Generate one episode in memory (no file); deterministic in its arguments."""
+                     split: str = "eval", continuation: float = CONTINUATION) -> SimEpisode:
+    """Generate one episode in memory (no file); deterministic in its arguments. An evaluation
+    episode that runs out of budget is continued to ``continuation`` budgets (:data:`CONTINUATION`;
+    0: not at all); a training episode never is (a warm start learns from recorded runs)."""
+    if not (continuation == 0 or continuation >= 1) or not math.isfinite(continuation):
+        raise ConfigError(f"continuation must be 0 or >= 1 (budgets); got {continuation!r}")
     preset = get_model(model) if isinstance(model, str) else model
     if profile.latency_family not in preset.latency:
         raise ConfigError(f"model {preset.name!r} has no latency for family {profile.latency_family!r}")
@@ -320,7 +365,7 @@ def simulate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: 
     waste = profile.waste_rate(preset.name, preset.waste_rate)
     episode = profile.new_episode(np.random.default_rng(task_ss), waste)
     run = _Run(profile, preset, episode, np.random.default_rng(llm_ss))
-    run.play()
+    run.play(int(continuation * run.budget) if split == "eval" else 0)
     info = EpisodeInfo(
         benchmark=profile.name,
         episode_id=episode_id(profile.name, preset.name, seed, episode_index, split),
@@ -330,8 +375,8 @@ def simulate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: 
         seconds_per_step=profile.seconds_per_step,
         plan_types=profile.plan_types,
         metadata_fields=profile.metadata_fields,
-        success=bool(episode.done),
-        subgoals_done=int(episode.subgoals_done),
+        success=run.done_at is not None,
+        subgoals_done=run.subgoals_in_budget,
         subgoals_total=profile.subgoals_total,
         success_rule=profile.success_rule,
         loop_model=profile.prompt_family or None,
@@ -342,19 +387,30 @@ def simulate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: 
             "calibration": profile.calibration,
         },
         end_step=run.end_step,
-        wall_clock_us=run.clock.us(run.end_step),
+        wall_clock_us=run.wall_clock_us,
+        continuation=None if run.within is None else Continuation(
+            run.continued_to, bool(episode.done), int(episode.subgoals_done)),
     )
-    decisions = tuple(sorted(run.decisions, key=lambda d: (run.agent_order[d.agent], d.index)))
-    return SimEpisode(info, decisions, tuple(run.calls), tuple(run.events), run.end_step, run.clock.us(run.end_step))
+
+    def ordered(decisions: list[SimDecision]) -> tuple[SimDecision, ...]:
+        return tuple(sorted(decisions, key=lambda d: (run.agent_order[d.agent], d.index)))
+
+    if run.within is None:
+        return SimEpisode(info, ordered(run.decisions), tuple(run.calls), tuple(run.events), run.end_step,
+                          run.wall_clock_us)
+    within_d, within_c = run.within
+    return SimEpisode(info, ordered(within_d), tuple(within_c), tuple(run.events), run.end_step, run.wall_clock_us,
+                      continued_decisions=ordered(run.decisions), continued_calls=tuple(run.calls))
 
 
 def write_episode(sim: SimEpisode, path: str | Path) -> Path:
     """Write a generated episode to one MCAP file, messages in wall-clock order."""
     records: list[tuple[float, int, int, int, str, Any]] = []
     order = {a.id: i for i, a in enumerate(sim.info.agents)}
-    for d in sim.decisions:
+    continued = sim.info.continuation is not None
+    for d in sim.continued_decisions if continued else sim.decisions:
         records.append((d.time_s, 1, order[d.agent], d.index, "decision", d))
-    for c in sim.calls:
+    for c in sim.continued_calls if continued else sim.calls:
         records.append((c.time_s, 0, order[c.agent], c.decision, "call", c))
     for i, e in enumerate(sim.events):
         records.append((e.time_s, 2, 0, i, "event", e))
@@ -375,21 +431,22 @@ def write_episode(sim: SimEpisode, path: str | Path) -> Path:
                 w.event(step=r.step, kind=r.kind, agent=r.agent, plan_type=r.plan_type, detail=r.detail,
                         time_s=r.time_s)
         w.finish(success=sim.info.success, subgoals_done=sim.info.subgoals_done,
-                 subgoals_total=sim.info.subgoals_total, end_step=sim.end_step)
+                 subgoals_total=sim.info.subgoals_total, end_step=sim.end_step, continuation=sim.info.continuation)
     return Path(path)
 
 
 def generate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: int, episode_index: int,
-                     out_dir: str | Path, split: str = "eval") -> Path:
+                     out_dir: str | Path, split: str = "eval", continuation: float = CONTINUATION) -> Path:
     """Generate one episode and write it to ``out_dir/<episode id>.mcap``; returns the path."""
-    sim = simulate_episode(profile, model, seed, episode_index, split)
+    sim = simulate_episode(profile, model, seed, episode_index, split, continuation)
     return write_episode(sim, Path(out_dir) / f"{sim.info.episode_id}.mcap")
 
 
 def generate(profile_name: str, model: str, episodes: int, seed: int, out_dir: str | Path,
-             train_episodes: int = 0) -> list[Path]:
+             train_episodes: int = 0, continuation: float = CONTINUATION) -> list[Path]:
     """Generate ``episodes`` evaluation episodes into ``out_dir`` and ``train_episodes`` training
-    episodes (for cache prefill, from a disjoint seed stream) into ``out_dir/train``."""
+    episodes (for cache prefill, from a disjoint seed stream) into ``out_dir/train``; evaluation
+    episodes that run out of budget are continued to ``continuation`` budgets."""
     from cachesim.synth import get_profile
 
     if episodes < 0 or train_episodes < 0:
@@ -397,7 +454,7 @@ def generate(profile_name: str, model: str, episodes: int, seed: int, out_dir: s
     profile = get_profile(profile_name)
     preset = get_model(model)
     out = Path(out_dir)
-    paths = [generate_episode(profile, preset, seed, k, out, "eval") for k in range(episodes)]
+    paths = [generate_episode(profile, preset, seed, k, out, "eval", continuation) for k in range(episodes)]
     paths += [generate_episode(profile, preset, seed, k, out / "train", "train") for k in range(train_episodes)]
     return paths
 

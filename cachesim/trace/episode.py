@@ -80,6 +80,24 @@ class FieldSpec:
 
 
 @dataclass(frozen=True)
+class Continuation:
+    """(1.3) A failed episode's planner run on past the step budget: what the recorded planner
+    would have done with more budget (synthetic traces; a real log has none). A strategy that
+    reaches the budget's end with budget to spare continues on these decisions, so its success
+    can exceed the recorded run's."""
+
+    end_step: int
+    """The step at which the continued run ended (the task done, or the generator's horizon)."""
+    success: bool
+    """Whether the continued run finished the task."""
+    subgoals_done: int
+    """Sub-goals finished by the end of the continued run."""
+
+    def to_json(self) -> dict[str, Any]:
+        return {"end_step": self.end_step, "success": self.success, "subgoals_done": self.subgoals_done}
+
+
+@dataclass(frozen=True)
 class EpisodeInfo:
     """The episode record: who, what task, which planner, how it ended, where it came from."""
 
@@ -109,6 +127,9 @@ class EpisodeInfo:
     loop_model: str | None = None
     """(1.2) The planning loop the recorded agents run (:data:`~cachesim.trace.schema.LOOP_MODELS`);
     None: the trace does not say (:attr:`loop` derives it from the benchmark)."""
+    continuation: Continuation | None = None
+    """(1.3) The planner run on past the budget, for an episode that ran out of it; None: the
+    trace records only the run within the budget. Every other field describes that run."""
 
     def __post_init__(self) -> None:
         if self.success_rule not in SUCCESS_RULES:
@@ -161,7 +182,9 @@ class EpisodeInfo:
             "provenance": self.provenance,
             "totals": self.totals,
         } | {k: v for k, v in (("end_step", self.end_step), ("wall_clock_us", self.wall_clock_us),
-                               ("loop_model", self.loop_model)) if v is not None}
+                               ("loop_model", self.loop_model),
+                               ("continuation", self.continuation.to_json() if self.continuation else None))
+             if v is not None}
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> EpisodeInfo:
@@ -188,6 +211,8 @@ class EpisodeInfo:
             end_step=int(d["end_step"]) if d.get("end_step") is not None else None,
             wall_clock_us=int(d["wall_clock_us"]) if d.get("wall_clock_us") is not None else None,
             loop_model=d.get("loop_model"),
+            continuation=Continuation(int(c["end_step"]), bool(c["success"]), int(c["subgoals_done"]))
+            if (c := d.get("continuation")) is not None else None,
         )
 
 
@@ -220,7 +245,11 @@ class Episode:
 
     ``events`` has one row per environment event, sorted by ``step``, with columns
     :data:`EVENT_COLUMNS`; ``agent`` and ``plan_type`` are null when the event is not aimed at
-    one agent or one plan type.
+    one agent or one plan type (with a continuation, its events are there too).
+
+    With a continuation (format 1.3, :class:`Continuation`), ``decisions`` and ``llm_calls`` are
+    the run within the budget, as a trace without one would hold it, and
+    ``continued_decisions``/``continued_calls`` the whole continued run (:func:`split_continuation`).
     """
 
     info: EpisodeInfo
@@ -228,22 +257,32 @@ class Episode:
     llm_calls: pl.DataFrame
     events: pl.DataFrame
     path: str | None = None
+    continued_decisions: pl.DataFrame | None = None
+    """(1.3, with ``info.continuation``) every decision as the continued run recorded it: those of
+    ``decisions`` (which is the run within the budget: a plan running at the budget ends there,
+    ``canceled``), the plans running at the budget to their true ends, and the decisions past it;
+    same columns and order as ``decisions``. None without a continuation."""
+    continued_calls: pl.DataFrame | None = None
+    """(1.3) every LLM call, the continuation's included (``llm_calls`` holds those before the
+    budget); None without a continuation."""
 
     @property
     def n_decisions(self) -> int:
         return self.decisions.height
 
-    def metadata_array(self) -> np.ndarray:
-        """Metadata of every decision as an ``int64`` array ``[n_decisions, n_fields]``
-        (booleans as 0/1), columns in ``info.metadata_fields`` order."""
+    def metadata_array(self, decisions: pl.DataFrame | None = None) -> np.ndarray:
+        """Metadata of every decision (of ``decisions``, default :attr:`decisions`) as an
+        ``int64`` array ``[n_decisions, n_fields]`` (booleans as 0/1), columns in
+        ``info.metadata_fields`` order."""
+        d = self.decisions if decisions is None else decisions
         names = [META_PREFIX + f.name for f in self.info.metadata_fields]
         if not names:
-            return np.zeros((self.decisions.height, 0), dtype=np.int64)
+            return np.zeros((d.height, 0), dtype=np.int64)
         return (
-            self.decisions.select([pl.col(n).cast(pl.Int64) for n in names])
+            d.select([pl.col(n).cast(pl.Int64) for n in names])
             .to_numpy()
             .astype(np.int64, copy=False)
-            .reshape(self.decisions.height, len(names))
+            .reshape(d.height, len(names))
         )
 
     def agent_decisions(self, agent: str | int) -> pl.DataFrame:
@@ -254,3 +293,25 @@ class Episode:
     def plan_type_sequence(self, agent: str | int) -> list[str]:
         """The plan types one agent executed, in order."""
         return self.agent_decisions(agent)["plan_type"].to_list()
+
+
+def split_continuation(info: EpisodeInfo, decisions: pl.DataFrame, llm_calls: pl.DataFrame,
+                       events: pl.DataFrame, path: str | None = None) -> Episode:
+    """The Episode of a file's decisions, calls and events. With ``info.continuation`` they are
+    the continued run, and the run within the budget is derived from them by one rule: what
+    starts at or after the step budget is the continuation, and a plan running at the budget
+    ends there, ``canceled``, having achieved nothing (so it is not productive)."""
+    if info.continuation is None:
+        return Episode(info, decisions, llm_calls, events, path)
+    b = info.step_budget
+    over = pl.col("end_step") > b
+    within = decisions.filter(pl.col("step") < b).with_columns(
+        pl.when(over).then(pl.lit(b, dtype=decisions.schema["end_step"])).otherwise(pl.col("end_step")).alias("end_step"),
+        pl.when(over).then(pl.lit("canceled")).otherwise(pl.col("outcome")).cast(decisions.schema["outcome"])
+        .alias("outcome"),
+        pl.when(over).then(0).otherwise(pl.col("subgoals_completed")).cast(decisions.schema["subgoals_completed"])
+        .alias("subgoals_completed"),
+        (pl.col("productive") & ~over).alias("productive"),
+    )
+    return Episode(info, within, llm_calls.filter(pl.col("step") < b), events, path,
+                   continued_decisions=decisions, continued_calls=llm_calls)

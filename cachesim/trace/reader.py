@@ -27,6 +27,7 @@ from cachesim.trace.episode import (
     OUTCOMES,
     Episode,
     EpisodeInfo,
+    split_continuation,
 )
 from cachesim.trace.records import Contents, read_contents
 
@@ -366,8 +367,8 @@ class _Run:
     def episodes(self) -> list[Episode]:
         df = self.parsed.result() if isinstance(self.parsed, Future) else self.parsed
         frames = _decode_group(self.group, self.key, df)
-        return [Episode(info=src.info, decisions=frames["decision"][j], llm_calls=frames["llm_call"][j],
-                        events=frames["event"][j], path=src.path) for j, src in enumerate(self.group)]
+        return [split_continuation(src.info, frames["decision"][j], frames["llm_call"][j], frames["event"][j], src.path)
+                for j, src in enumerate(self.group)]
 
 
 def _source(path: str, contents: Contents) -> _Source:

@@ -1,4 +1,4 @@
-"""Trace format v1 (1.2): channel topics, schema names and the JSON Schema of every record.
+"""Trace format v1 (1.3): channel topics, schema names and the JSON Schema of every record.
 
 One MCAP file holds one episode. Messages are JSON (``message_encoding: json``) described by
 JSON Schemas (``schema encoding: jsonschema``), so any MCAP tool can open and decode them.
@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-FORMAT_VERSION = "1.2"
+FORMAT_VERSION = "1.3"
 FORMAT_MAJOR = 1
 PROFILE = "cachesim"
 
@@ -118,7 +118,20 @@ EPISODE_SCHEMA: dict[str, Any] = {
             **_COUNT,
             "description": "(1.1) the episode's wall clock under the synchronous serial loop, in integer "
                            "microseconds: end_step * round(seconds_per_step * 1e6) + the sum over every LLM "
-                           "call of round(latency_s * 1e6)",
+                           "call of round(latency_s * 1e6) (with a continuation: every call before end_step)",
+        },
+        "continuation": {
+            "type": "object",
+            "description": "(1.3) the recorded planner run on past the step budget (a failed episode): "
+                           "decisions, calls and events at steps >= step_budget, and the true ends of the "
+                           "plans running at the budget, are what it would have done with more budget",
+            "required": ["end_step", "success", "subgoals_done"],
+            "properties": {
+                "end_step": {**_STEP, "description": "step at which the continued run ended"},
+                "success": {"type": "boolean", "description": "whether the continued run finished the task"},
+                "subgoals_done": {**_COUNT, "description": "sub-goals finished by the end of the continued run"},
+            },
+            "additionalProperties": False,
         },
     },
     "additionalProperties": False,

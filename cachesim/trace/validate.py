@@ -15,7 +15,11 @@ problems too, never exceptions. Rules checked beyond the JSON Schemas:
 * format 1.1: a ``failed`` decision is not ``productive``, one that completed sub-goals is; the
   episode's ``end_step`` is within the budget and not before any plan end or call; its
   ``wall_clock_us`` needs ``end_step`` and equals ``end_step * round(seconds_per_step * 1e6)``
-  plus every call's ``round(latency_s * 1e6)``; a file that says 1.0 uses none of 1.1's fields.
+  plus every call's ``round(latency_s * 1e6)``; a file that says 1.0 uses none of 1.1's fields;
+* format 1.3: a ``continuation`` belongs to a failed episode that ended at its budget, ends at or
+  after it, with ``subgoals_done`` between the episode's and the total; messages may then name
+  steps up to its ``end_step`` (not the budget), and the wall clock counts the calls before the
+  budget.
 """
 
 from __future__ import annotations
@@ -40,6 +44,8 @@ _FIELDS_1_1: dict[str, tuple[str, ...]] = {
 """The optional fields format 1.1 added, by record kind."""
 _FIELDS_1_2: dict[str, tuple[str, ...]] = {"episode": ("loop_model",), "decision": (), "llm_call": (), "event": ()}
 """The optional fields format 1.2 added, by record kind."""
+_FIELDS_1_3: dict[str, tuple[str, ...]] = {"episode": ("continuation",), "decision": (), "llm_call": (), "event": ()}
+"""The optional fields format 1.3 added, by record kind."""
 
 
 @dataclass(frozen=True)
@@ -131,6 +137,9 @@ class _Checker:
         self.minor = S.parse_version(episode["format_version"])[1]
         self.check_version_fields(rec_name, "episode", episode)
         self.budget = episode["step_budget"]
+        cont = episode.get("continuation")
+        self.limit = cont["end_step"] if cont is not None else self.budget
+        """The last step a message may name: the budget, or the continuation's end (1.3)."""
         self.agents = [a["id"] for a in episode["agents"]]
         self.types = set(episode["plan_types"])
         self.fields = {f["name"]: f["type"] for f in episode["metadata_fields"]}
@@ -146,20 +155,43 @@ class _Checker:
         self.check_clock(rec_name, messages)
 
     def check_version_fields(self, where: str, kind: str, obj: dict[str, Any]) -> None:
-        for minor, fields in ((1, _FIELDS_1_1), (2, _FIELDS_1_2)):
+        for minor, fields in ((1, _FIELDS_1_1), (2, _FIELDS_1_2), (3, _FIELDS_1_3)):
             if self.minor >= minor:
                 continue
             for name in fields[kind]:
                 if name in obj:
                     self.add(where, f"field {name!r} is format 1.{minor}; the file says {self.ep['format_version']}")
 
+    @property
+    def limit_name(self) -> str:
+        if "continuation" in self.ep:
+            return f"the continuation's end_step {self.limit}"
+        return f"the step budget {self.budget}"
+
+    def check_continuation(self, where: str) -> None:
+        cont = self.ep.get("continuation")
+        if cont is None:
+            return
+        if self.ep["success"] or self.ep.get("end_step") != self.budget:
+            self.add(where, "a continuation belongs to an episode that failed at its step budget (success false, "
+                            f"end_step {self.budget}); got success {self.ep['success']}, end_step {self.ep.get('end_step')}")
+        if cont["end_step"] < self.budget:
+            self.add(where, f"continuation.end_step {cont['end_step']} is before the step budget {self.budget}")
+        if not self.ep["subgoals_done"] <= cont["subgoals_done"] <= self.ep["subgoals_total"]:
+            self.add(where, f"continuation.subgoals_done {cont['subgoals_done']} is not between subgoals_done "
+                            f"{self.ep['subgoals_done']} and subgoals_total {self.ep['subgoals_total']}")
+
     def check_clock(self, where: str, messages: dict[str, dict[str, list[tuple[int, dict[str, Any]]]]]) -> None:
         end, wall = self.ep.get("end_step"), self.ep.get("wall_clock_us")
         calls = [m for v in messages.get("llm_call", {}).values() for _, m in v]
+        self.check_continuation(where)
+        if "continuation" in self.ep:
+            calls = [m for m in calls if m["step"] < self.budget]
         if end is not None:
             if end > self.budget:
                 self.add(where, f"end_step {end} exceeds the step budget {self.budget}")
-            last_plan = max((m["end_step"] for v in messages.get("decision", {}).values() for _, m in v), default=0)
+            last_plan = max((min(m["end_step"], self.budget) if "continuation" in self.ep else m["end_step"]
+                             for v in messages.get("decision", {}).values() for _, m in v), default=0)
             last_call = max((m["step"] for m in calls), default=0)
             if end < max(last_plan, last_call):
                 self.add(where, f"end_step {end} is before the last plan end ({last_plan}) or call ({last_call})")
@@ -230,8 +262,8 @@ class _Checker:
                     self.add(where, f"index {m['index']}: decision indices must run 0, 1, 2, ... (expected {expect})")
                 if m["end_step"] < m["step"]:
                     self.add(where, f"end_step {m['end_step']} < step {m['step']}")
-                if m["end_step"] > self.budget:
-                    self.add(where, f"end_step {m['end_step']} exceeds the step budget {self.budget}")
+                if m["end_step"] > self.limit:
+                    self.add(where, f"end_step {m['end_step']} exceeds {self.limit_name}")
                 if m["plan_type"] not in self.types:
                     self.add(where, f"plan type {m['plan_type']!r} is not in the episode's plan_types")
                 for t in m.get("available") or ():
@@ -274,8 +306,8 @@ class _Checker:
                 if m["step"] < last:
                     self.add(where, f"step {m['step']} < previous call's step {last}: steps must not decrease")
                 last = max(last, m["step"])
-                if m["step"] > self.budget:
-                    self.add(where, f"step {m['step']} exceeds the step budget {self.budget}")
+                if m["step"] > self.limit:
+                    self.add(where, f"step {m['step']} exceeds {self.limit_name}")
                 if m.get("plan_type") is not None and m["plan_type"] not in self.types:
                     self.add(where, f"plan type {m['plan_type']!r} is not in the episode's plan_types")
                 d = m.get("decision")
@@ -286,8 +318,8 @@ class _Checker:
         for topic, msgs in by_topic.items():
             for seq, m in msgs:
                 where = f"{topic} #{seq}"
-                if m["step"] > self.budget:
-                    self.add(where, f"step {m['step']} exceeds the step budget {self.budget}")
+                if m["step"] > self.limit:
+                    self.add(where, f"step {m['step']} exceeds {self.limit_name}")
                 if m.get("agent") is not None and m["agent"] not in self.agents:
                     self.add(where, f"agent {m['agent']!r} is not in the episode's agents")
                 if m.get("plan_type") is not None and m["plan_type"] not in self.types:

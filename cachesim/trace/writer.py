@@ -26,7 +26,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from cachesim.errors import TraceError
 from cachesim.trace import schema as S
-from cachesim.trace.episode import OUTCOMES, US_PER_S, EpisodeInfo
+from cachesim.trace.episode import OUTCOMES, US_PER_S, Continuation, EpisodeInfo
 
 _NS = 1_000_000_000
 
@@ -60,6 +60,7 @@ class TraceWriter:
         self._totals = {"decisions": 0, "llm_calls": 0, "input_tokens": 0, "output_tokens": 0, "events": 0}
         self._finished: dict[str, Any] | None = None
         self._latency_us = 0
+        self._latency_in_budget_us = 0
         self._last_end = 0
         self._closed = False
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -160,7 +161,10 @@ class TraceWriter:
                "decision": decision}
         if purpose is not None:
             msg["purpose"] = purpose
-        self._latency_us += round(float(latency_s) * US_PER_S)
+        lat_us = round(float(latency_s) * US_PER_S)
+        self._latency_us += lat_us
+        if step < self.info.step_budget:
+            self._latency_in_budget_us += lat_us
         self._last_end = max(self._last_end, int(step))
         self._totals["llm_calls"] += 1
         self._totals["input_tokens"] += int(input_tokens)
@@ -177,16 +181,27 @@ class TraceWriter:
         self._write(S.EVENT_TOPIC, msg, self._time(step, time_s))
 
     def finish(self, *, success: bool | None = None, subgoals_done: int | None = None,
-               subgoals_total: int | None = None, end_step: int | None = None) -> None:
+               subgoals_total: int | None = None, end_step: int | None = None,
+               continuation: Continuation | None = None) -> None:
         """Fill in the outcome; plans still running are ended as ``canceled`` at ``end_step``
-        (default: the step budget). Written on close, with the episode's ``end_step`` (default:
-        the last plan end or call step) and its sync ``wall_clock_us`` (format 1.1): ``end_step x
-        round(seconds_per_step x 1e6)`` plus every call's ``round(latency_s x 1e6)``."""
+        (default: the step budget; with a continuation, its end). Written on close, with the
+        episode's ``end_step`` (default: the last plan end or call step) and its sync
+        ``wall_clock_us`` (format 1.1): ``end_step x round(seconds_per_step x 1e6)`` plus every
+        call's ``round(latency_s x 1e6)`` (with a continuation, every call before the budget).
+        ``continuation`` (format 1.3): the messages at or past the budget are the planner's run
+        continued past it (an episode that ran out of budget, ``end_step`` the budget)."""
+        if continuation is not None and (success or end_step != self.info.step_budget):
+            raise TraceError(str(self.path), "episode record",
+                             "a continuation belongs to an episode that failed at its step budget "
+                             f"(success false, end_step {self.info.step_budget}); got success {success!r}, "
+                             f"end_step {end_step!r}")
         for agent in list(self._open):
-            last = max(self._open[agent]["step"], end_step if end_step is not None else self.info.step_budget)
+            stop = continuation.end_step if continuation is not None else end_step
+            last = max(self._open[agent]["step"], stop if stop is not None else self.info.step_budget)
             self.end_plan(agent, end_step=last, outcome="canceled")
         self._finished = {k: v for k, v in (("success", success), ("subgoals_done", subgoals_done),
-                                            ("subgoals_total", subgoals_total), ("end_step", end_step))
+                                            ("subgoals_total", subgoals_total), ("end_step", end_step),
+                                            ("continuation", continuation))
                           if v is not None}
 
     # -- lifecycle --------------------------------------------------------------------------
@@ -200,7 +215,8 @@ class TraceWriter:
         info = replace(self.info, **(self._finished or {}), totals=dict(self._totals))
         end = info.end_step if info.end_step is not None else self._last_end
         info = replace(info, end_step=end,
-                       wall_clock_us=end * round(info.seconds_per_step * US_PER_S) + self._latency_us)
+                       wall_clock_us=end * round(info.seconds_per_step * US_PER_S)
+                       + (self._latency_in_budget_us if info.continuation is not None else self._latency_us))
         record = info.to_json()
         self._mcap.add_metadata(S.EPISODE_METADATA, {"format_version": info.format_version,
                                                      "episode": S.encode(record).decode()})
