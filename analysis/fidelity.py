@@ -611,9 +611,13 @@ def _mechanisms(f: Fidelity) -> list[str]:
         "(rejected or failed actions, waits, refused tries, wasted turns). The exception is that imperfect "
         "reference (issue 11 item 2, `EngineConfig.skip_unproductive`): a cache hit or draft that is the agent's "
         "next productive plan serves that decision and skips the unproductive ones before it, with their steps "
-        f"and calls (AgenticCache skips {skipped:.1f} decisions per episode on average here). Over "
+        f"and calls (AgenticCache skips {skipped:.1f} decisions per episode on average here); and a failed "
+        "episode's trace continues its planner past the budget (trace format 1.3, `docs/model.md`, Success), so a "
+        "strategy that gets through the reference in fewer steps finishes tasks the recorded planner did not. Over "
         f"the {others.height} non-sync results above, success rises against the replayed sync in "
-        f"{'none' if up.height == 0 else f'{up.height}'}.")
+        + ("none." if up.height == 0 else f"{up.height}: " + "; ".join(
+            f"{r['benchmark']} {r['model']} {r['strategy']} {r['delay']} {r['success_pts_vs_sync']:+.1f}"
+            for r in up.sort("success_pts_vs_sync", descending=True).iter_rows(named=True)) + " (points)."))
     L.append("")
     if ac.height and tb.height:
         def rng(frame: pl.DataFrame, col: str, scale: float = 1.0, fmt: str = ".0f") -> str:

@@ -99,7 +99,7 @@ def test_the_generator_continues_failed_episodes_without_changing_the_run_within
     plain = simulate_episode(profile, "gpt-5-nano", 0, k, continuation=0)
     cont = simulate_episode(profile, "gpt-5-nano", 0, k)
     assert dataclasses.replace(cont.info, continuation=None) == plain.info
-    assert (cont.decisions, cont.calls) == (plain.decisions, plain.calls)
+    assert (cont.decisions, cont.calls, cont.events) == (plain.decisions, plain.calls, plain.events)
     c = cont.info.continuation
     assert c is not None and c.end_step > plain.info.step_budget and c.subgoals_done >= plain.info.subgoals_done
     assert len(cont.continued_decisions) > len(plain.decisions)

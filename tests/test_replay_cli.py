@@ -105,8 +105,10 @@ def test_the_papers_direction_on_tdw_mat_like_episodes(tmp_path: Path) -> None:
     tokens = {s: v["input_tokens"] + v["output_tokens"] for s, v in t.items()}
     assert t["agenticcache"]["latency_s"] < t["sync"]["latency_s"]
     assert tokens["agenticcache"] < tokens["sync"]
-    # every prefetch is a full call: CoELA's membership test re-plans none, the state rule some
-    assert tokens["parallel"] == tokens["sync"] < tokens["parallel:staleness=state"]
+    # every prefetch is a full call: CoELA's membership test re-plans none, the state rule some;
+    # an agent's prefetch about a decision past the budget (a continued episode's) is never run
+    assert tokens["sync"] <= tokens["parallel"] < tokens["parallel:staleness=state"]
+    assert 0 <= t["parallel"]["llm_calls"] - t["sync"]["llm_calls"] <= 2 * len(evals)
     assert t["parallel"]["latency_s"] < t["sync"]["latency_s"]
     assert t["sync"]["success_rate"] == pytest.approx(t["sync"]["reference_success_rate"])
 

@@ -137,8 +137,9 @@ class SimEpisode:
     integer microseconds (the episode record's ``wall_clock_us``)."""
     continued_decisions: tuple[SimDecision, ...] | None = None
     """With a continuation (``info.continuation``): every decision of the continued run;
-    ``decisions`` and ``calls`` are the run within the budget."""
+    ``decisions``, ``calls`` and ``events`` are the run within the budget."""
     continued_calls: tuple[SimCall, ...] | None = None
+    continued_events: tuple[SimEvent, ...] | None = None
 
     def plan_types(self, agent: str) -> list[str]:
         """The plan types ``agent`` executed, in order."""
@@ -227,12 +228,12 @@ class _Run:
         self.done_at = self.loop(budget, deferred)
         self.wall_clock_us = self.clock.us(self.end_step)
         self.subgoals_in_budget = int(self.episode.subgoals_done)
-        self.within: tuple[list[SimDecision], list[SimCall]] | None = None
+        self.within: tuple[list[SimDecision], list[SimCall], list[SimEvent]] | None = None
         if self.done_at is None and horizon > budget:
             keep = len(self.decisions)
             for agent, run in self.running.items():
                 self.record(agent, run, min(run.end, self.end_step), "canceled", 0, productive=False)
-            self.within = (self.decisions[:], self.calls[:])
+            self.within = (self.decisions[:], self.calls[:], self.events[:])
             del self.decisions[keep:]
             extend = getattr(self.episode, "continue_to", None)
             if extend is not None:
@@ -398,9 +399,10 @@ def simulate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: 
     if run.within is None:
         return SimEpisode(info, ordered(run.decisions), tuple(run.calls), tuple(run.events), run.end_step,
                           run.wall_clock_us)
-    within_d, within_c = run.within
-    return SimEpisode(info, ordered(within_d), tuple(within_c), tuple(run.events), run.end_step, run.wall_clock_us,
-                      continued_decisions=ordered(run.decisions), continued_calls=tuple(run.calls))
+    within_d, within_c, within_e = run.within
+    return SimEpisode(info, ordered(within_d), tuple(within_c), tuple(within_e), run.end_step, run.wall_clock_us,
+                      continued_decisions=ordered(run.decisions), continued_calls=tuple(run.calls),
+                      continued_events=tuple(run.events))
 
 
 def write_episode(sim: SimEpisode, path: str | Path) -> Path:
@@ -412,7 +414,7 @@ def write_episode(sim: SimEpisode, path: str | Path) -> Path:
         records.append((d.time_s, 1, order[d.agent], d.index, "decision", d))
     for c in sim.continued_calls if continued else sim.calls:
         records.append((c.time_s, 0, order[c.agent], c.decision, "call", c))
-    for i, e in enumerate(sim.events):
+    for i, e in enumerate(sim.continued_events if continued else sim.events):
         records.append((e.time_s, 2, 0, i, "event", e))
     records.sort(key=lambda r: r[:4])
     with TraceWriter(path, sim.info) as w:
