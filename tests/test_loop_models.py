@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 from test_engine import write_episode
 
+from cachesim.errors import ConfigError
 from cachesim.replay import replay
 from cachesim.trace import Agent, EpisodeInfo, FieldSpec, TraceWriter, read_episode
 from cachesim.trace.validate import validate_file
@@ -193,3 +194,26 @@ def test_combos_all_wait_step_waits_for_every_call_and_costs_a_step(tmp_path: Pa
     assert (first["latency_s"], first["steps"]) == (pytest.approx(10.0), 4)
     assert (every["latency_s"], every["steps"]) == (pytest.approx(11.0), 3)
     assert every["llm_calls"] == first["llm_calls"] == 2 and every["success_rate"] == 1.0
+
+
+def test_coelas_put_first_runs_an_executable_type_before_any_lookup(tmp_path: Path) -> None:
+    # first=y: at decision 0 (reference x) y is executable and runs first, a wrong plan (5 steps);
+    # y is then excluded for that decision, the cold cache misses and blocks on x; at decision 1
+    # (reference y) y runs first again, right, without a call
+    plans = [_plan("x", 5, 1.0), _plan("y", 5, 1.0)]
+    ep = write_episode(tmp_path / "p.mcap", {"a": plans}, available={"a": [["x", "y"], ["y"]]})
+    base = "agenticcache:loop=textbook,updates=false,replacement=false"
+    t = replay(ep, strategy=f"{base},first=y", delay="recorded").totals
+    assert (t["wrong_hits"], t["right_hits"], t["misses"], t["llm_calls"], t["steps"]) == (1, 1, 1, 1, 15)
+    assert t["success_rate"] == 1.0
+    none = replay(ep, strategy=base, delay="recorded").totals
+    assert (none["misses"], none["llm_calls"], none["steps"]) == (2, 2, 10)
+    # the coela loop's default names TDW-MAT's "put into container", which this trace lacks
+    assert replay(ep, strategy=f"{base.replace('textbook', 'coela')}", delay="recorded").totals == \
+        replay(ep, strategy=f"{base.replace('textbook', 'coela')},first=", delay="recorded").totals
+    with pytest.raises(ConfigError, match="first='put' is not a plan type of episode 'p'"):
+        replay(ep, strategy=f"{base},first=put", delay="recorded")
+    root = Path(__file__).resolve().parents[1] / "traces" / "tdw-mat" / "gpt-5-nano"
+    on, off = (replay(root, strategy=s, prefill=root / "train", delay="lognormal").totals
+               for s in ("agenticcache", "agenticcache:first="))
+    assert on["right_hits"] != off["right_hits"]

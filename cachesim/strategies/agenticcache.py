@@ -42,6 +42,12 @@ which may be set on its own:
   wait until every one of those queries has answered, and then lose one step, the all-wait step
   COMBO still takes (``MECHANICS.md`` 2.5).
 
+``first``: a plan type the cache runs before any lookup whenever it is executable at the pending
+decision and has not already run wrong for it (CoELA's "put first": ``put into container``,
+the default under the ``coela`` loop; ``""``: none, the other loops' default; ``"loop"``: by
+the loop model). A trace without that plan type is unaffected by the loop's default; a type
+named explicitly must be one of the trace's.
+
 Decision: a kept answer (``apply="next"``) runs first, if still executable. Otherwise the policy
 predicts from the agent's context and the pending decision's state. A prediction is a hit and
 runs at once: right if it serves the pending decision, else a wrong plan that runs for real
@@ -173,9 +179,11 @@ ORACLE_Q = 3
 instruction and its chain of rows ``[lo, hi)``."""
 UNBOUNDED = 1 << 40
 
-CacheData = namedtuple("CacheData", ["next_oracle"])
+CacheData = namedtuple("CacheData", ["next_oracle", "first"])
 """``next_oracle[row]``: the agent's first decision at or after ``row`` with an oracle call (its
-``row_end`` if none)."""
+``row_end`` if none); ``first[0]``: the plan type id of the ``first`` knob, or -1."""
+FIRST_BY_LOOP: dict[str, str] = {"coela": "put into container"}
+"""The ``first`` plan type of each loop model that has one (``MECHANICS.md`` 1.5, ``access()``)."""
 CacheState = namedtuple("CacheState", ["s", "m", "o"])
 """Per agent ``s[a, ...]``: the columns below; ``m[M_*]``: the job's resolved loop knobs; ``o``:
 the oracle's state."""
@@ -213,6 +221,7 @@ class AgenticCacheStrategyConfig:
     oracle: str = "loop"
     all_wait: str = "loop"
     chain_max: int = 5
+    first: str = "loop"
 
     def __post_init__(self) -> None:
         if self.context not in CONTEXTS:
@@ -232,6 +241,12 @@ class AgenticCacheStrategyConfig:
 
 
 def prepare(data, cfg):
+    loop = data.info.loop if cfg.loop == "trace" else cfg.loop
+    name = FIRST_BY_LOOP.get(loop, "") if cfg.first == "loop" else cfg.first
+    if name and cfg.first != "loop" and name not in data.info.plan_types:
+        raise ConfigError(f"agenticcache strategy: first={name!r} is not a plan type of episode "
+                          f"{data.info.episode_id!r} ({', '.join(data.info.plan_types)})")
+    first = data.info.plan_types.index(name) if name in data.info.plan_types else -1
     nxt = np.zeros(data.n_rows, dtype=np.int64)
     for lo, hi in zip(data.agent_lo, data.agent_hi, strict=True):
         k = hi
@@ -239,7 +254,7 @@ def prepare(data, cfg):
             if data.oracle and data.oracle[r][0]:
                 k = r
             nxt[r] = k
-    return CacheData(nxt)
+    return CacheData(nxt, np.array([first], dtype=np.int64))
 
 
 def pack(cfg: AgenticCacheStrategyConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -441,6 +456,12 @@ def on_decision(j, a):
             return
     ss.s[a, X_SUPPRESS] = 0
     ex = ss.s[a, X_TRIED] if (j.ski[K_EXCLUDE] and ss.s[a, X_TRIED_ROW] == r) else 0
+    t = j.sd.first[0]
+    if t >= 0 and _executable(j, r, t) and not (ex >> t) & 1:
+        log_decision(j, a, K_RIGHT if serves(j, a, t) >= 0 else K_WRONG, t)
+        _run(j, a, ctx, t)
+        _back_to_back(j, a)
+        return
     t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, 0)
     if t == -1 and ss.m[M_FALLBACK]:
         t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, 1)
