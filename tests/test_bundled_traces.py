@@ -59,6 +59,12 @@ def test_info_summarises_the_bundle_from_summaries(capsys):
     assert main(["info", str(TRACES / "tdw-mat" / "gpt-5")]) == 0
     out = capsys.readouterr().out
     assert "tdw-mat-gpt-5-s0-e000" in out and "episodes," in out
+    # failed evaluation episodes are continued past the budget (format 1.3), and info says so
+    failed = [r for r in rows if not r["episode"]["success"] and "/train/" not in r["file"]]
+    assert failed and all(r["episode"]["continuation"]["end_step"] > r["episode"]["step_budget"] for r in failed)
+    assert not any("continuation" in r["episode"] for r in rows if r["episode"]["success"] or "/train/" in r["file"])
+    assert main(["info", failed[0]["file"]]) == 0
+    assert "continued   past the budget to step" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("bench", SYNTH)

@@ -8,6 +8,7 @@ import sys
 
 from cachesim.commands import COMMANDS
 from cachesim.errors import TraceError
+from cachesim.trace.episode import EpisodeInfo
 from cachesim.trace.reader import trace_paths
 from cachesim.trace.summary import TraceSummary, summarize
 
@@ -31,6 +32,9 @@ def _block(s: TraceSummary) -> str:
         f"{s.path}",
         f"  episode     {i.episode_id}  ({i.benchmark}, planner {i.planner_model}, format {i.format_version})",
         f"  outcome     success={str(i.success).lower()}  sub-goals {i.subgoals_done}/{i.subgoals_total}",
+        *([f"  continued   past the budget to step {c.end_step}: success={str(c.success).lower()}  sub-goals "
+           f"{c.subgoals_done}/{i.subgoals_total} (the counts below include the continued run)"]
+          if (c := i.continuation) is not None else []),
         f"  budget      {i.step_budget} steps x {i.seconds_per_step:g} s",
         "  agents      " + ", ".join(f"{a.id} ({a.role})" for a in i.agents),
         f"  time range  {s.start_s:.1f} s .. {s.end_s:.1f} s  ({s.message_count} messages in {s.chunk_count} chunks)",
@@ -42,12 +46,22 @@ def _block(s: TraceSummary) -> str:
     return "\n".join(lines)
 
 
+def _continued(i: EpisodeInfo) -> str:
+    """The table's note on a continuation (format 1.3): to which step, and whether it finished."""
+    c = i.continuation
+    if c is None:
+        return "-"
+    return f"to {c.end_step}, {c.subgoals_done}/{i.subgoals_total}"
+
+
 def _table(rows: list[TraceSummary]) -> str:
-    head = ("benchmark", "model", "episode", "agents", "decisions", "llm", "tok_in", "tok_out", "end_s", "success", "subgoals")
+    head = ("benchmark", "model", "episode", "agents", "decisions", "llm", "tok_in", "tok_out", "end_s", "success", "subgoals",
+            "continued")
     body = [(s.info.benchmark, s.info.planner_model, s.info.episode_id, str(len(s.info.agents)),
              str(sum(s.decisions_per_agent().values())), str(sum(s.llm_calls_per_agent().values())),
              str(s.info.totals.get("input_tokens", "?")), str(s.info.totals.get("output_tokens", "?")),
-             f"{s.end_s:.0f}", str(s.info.success).lower(), f"{s.info.subgoals_done}/{s.info.subgoals_total}")
+             f"{s.end_s:.0f}", str(s.info.success).lower(), f"{s.info.subgoals_done}/{s.info.subgoals_total}",
+             _continued(s.info))
             for s in rows]
     widths = [max(len(r[k]) for r in [head, *body]) for k in range(len(head))]
     fmt = lambda r: "  ".join(c.ljust(w) if k < 3 else c.rjust(w) for k, (c, w) in enumerate(zip(r, widths, strict=True)))  # noqa: E731
