@@ -256,6 +256,22 @@ def test_the_install_hint_works_from_a_checkout() -> None:
     assert any(d.startswith("minigrid") for d in extras["envs"])
 
 
+def test_the_envs_extra_pins_what_the_bundled_traces_were_recorded_with() -> None:
+    """Each trace's provenance records the minigrid and gymnasium versions, so `make traces`
+    (which installs the envs extra) rewrites traces/babyai bit-identically only if the extra pins
+    exactly those versions: a change to either side must change the other."""
+    import tomllib
+
+    extras = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    pins = dict(d.split("==") for d in extras["envs"])
+    assert set(pins) == {"minigrid", "gymnasium"}, extras["envs"]
+    files = sorted((REPO / "traces" / "babyai").glob("*.mcap"))
+    assert files
+    for f in files:
+        prov = read_episode(f).info.provenance
+        assert {k: prov[f"{k}_version"] for k in pins} == pins, f.name
+
+
 def test_bundle_is_small_and_bit_identical(minigrid: None, tmp_path: Path) -> None:
     first = bundle_babyai(tmp_path / "a")
     second = bundle_babyai(tmp_path / "b")
@@ -280,7 +296,12 @@ def test_bundled_corpus_matches_a_fresh_recording(minigrid: None, tmp_path: Path
     installed = {k: importlib.metadata.version(k.removesuffix("_version"))
                  for k in ("minigrid_version", "gymnasium_version")}
     if any(prov[k] != v for k, v in installed.items()):
-        pytest.skip(f"bundled traces were recorded with {[prov[k] for k in installed]}, installed {installed}")
+        recorded = {k: prov[k] for k in installed}
+        msg = (f"the bundled traces were recorded with {recorded}, installed {installed}: the bytes differ in "
+               f"those provenance strings (`{INSTALL_HINT}` installs the pinned versions)")
+        if os.environ.get("CI") == "true":
+            pytest.fail(msg)
+        pytest.skip(msg)
     fresh = sorted(bundle_babyai(tmp_path))
     assert [p.name for p in fresh] == [p.name for p in files]
     for new, old in zip(fresh, files, strict=True):

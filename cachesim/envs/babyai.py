@@ -53,8 +53,10 @@ from cachesim.llm_models import get_model
 from cachesim.trace.episode import EpisodeInfo, FieldSpec
 
 RECORDER = "cachesim.envs.babyai"
-RECORDER_VERSION = "1.0"
-"""Bump when the same arguments and package versions would give different episodes."""
+RECORDER_VERSION = "1.1"
+"""Bump when the same arguments and package versions would give different episodes. 1.1: trace
+format 1.2 (``productive``, call purposes, ``end_step``, the sync wall clock) and the token
+presets per prompt family; 1.0 wrote format 1.0."""
 
 METADATA_FIELDS: tuple[FieldSpec, ...] = (
     FieldSpec("step", "int", 2, "environment step count at the decision"),
