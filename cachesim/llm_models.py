@@ -173,6 +173,22 @@ MODELS: dict[str, ModelPreset] = {
 }
 
 
+PRESET_NAMES: frozenset[str] = frozenset(MODELS)
+"""The models the paper measured; a model file (:mod:`cachesim.model_files`) may not take their names."""
+_PRESETS: dict[str, ModelPreset] = dict(MODELS)
+
+
+def is_preset(name: str) -> bool:
+    """Whether ``name`` is one of the built-in presets."""
+    return name in PRESET_NAMES
+
+
+def user_models() -> dict[str, ModelPreset]:
+    """The models registered in this process beyond (or in place of) the built-in presets, by
+    name: what a sweep hands its worker processes and hashes into its trial ids."""
+    return {n: p for n, p in sorted(MODELS.items()) if _PRESETS.get(n) is not p}
+
+
 def get_model(name: str) -> ModelPreset:
     """The preset of a model by name; an unknown name lists the known ones."""
     try:

@@ -52,7 +52,7 @@ class PriceTable:
         except KeyError:
             raise ConfigError(
                 f"no price for model {model!r} (known: {', '.join(sorted(self.prices))}); "
-                "add it with PriceTable.with_prices or --prices FILE"
+                "add it with PriceTable.with_prices, --prices FILE or --model-file MODEL.toml"
             ) from None
         return (input_tokens * p_in + output_tokens * p_out) / 1e6
 

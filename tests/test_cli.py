@@ -1,5 +1,6 @@
-"""The ``cachesim`` dispatcher: ``--version`` and ``--help`` import nothing heavy, and the lazy
-package keeps its public names (``cachesim.replay`` the function, not the submodule)."""
+"""The ``cachesim`` dispatcher: ``--version``, ``--help`` and each subcommand's ``--help`` import
+nothing heavy, and the lazy package keeps its public names (``cachesim.replay`` the function, not
+the submodule)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import sys
 from pathlib import Path
 
 import pytest
+
+from cachesim.commands import COMMANDS
 
 REPO = Path(__file__).resolve().parents[1]
 HEAVY = ("polars", "numba", "pandas", "pyarrow", "matplotlib", "mcap", "jsonschema")
@@ -36,6 +39,33 @@ def test_version_and_help_import_no_heavy_module(argv: list[str]) -> None:
     if argv == ["--help"]:
         for name in ("replay", "sweep", "import-cache", "import-log", "validate"):
             assert f"\n    {name}" in proc.stdout
+
+
+SUBCOMMAND_HELP = [[name.replace("_", "-"), "--help"] for name in COMMANDS] + [["record", "babyai", "--help"]]
+
+
+@pytest.mark.parametrize("argv", SUBCOMMAND_HELP, ids=" ".join)
+def test_each_subcommand_help_imports_no_heavy_module(argv: list[str]) -> None:
+    """``cachesim replay --help`` and the like build the subcommand's parser, and nothing else:
+    the modules that run the command (the trace reader, the engine and its numba kernels) are
+    imported by the command when it runs."""
+    proc = subprocess.run([sys.executable, "-c", PROBE.format(argv=argv, heavy=HEAVY + ("numpy",))],
+                          capture_output=True, text=True, cwd=REPO, env={"PYTHONPATH": str(REPO), "PATH": ""},
+                          timeout=60)
+    report = json.loads(proc.stderr.strip().splitlines()[-1])
+    assert report == {"code": 0, "loaded": []}, report
+    assert proc.stdout.startswith(f"usage: cachesim {' '.join(argv[:-1])}")
+
+
+def test_choices_spelled_in_the_commands_are_the_librarys() -> None:
+    """``locality --by`` and ``import-log --format`` spell their choices so that building the
+    parser imports nothing; they must stay those of the library."""
+    from cachesim.commands.import_log import LOG_FORMATS
+    from cachesim.commands.locality import BY_KEYS
+    from cachesim.importers import FORMATS
+    from cachesim.locality import GROUP_KEYS
+
+    assert BY_KEYS == GROUP_KEYS and LOG_FORMATS == FORMATS
 
 
 def test_the_package_imports_its_names_on_first_use() -> None:

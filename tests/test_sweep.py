@@ -442,6 +442,16 @@ def test_summary_labels_name_only_what_varies(corpus: Path, tmp_path: Path) -> N
     assert len(labels) == 10
 
 
+def test_a_sweep_without_a_policy_summarises(corpus: Path, tmp_path: Path) -> None:
+    """Only strategies without a policy: the rows have ``warm`` but no ``policy`` column."""
+    rows = run_sweep(plan_from_dict(doc(corpus, strategy=[{"name": "sync"}, {"name": "parallel"}])),
+                     tmp_path / "o", workers=1).results()
+    assert "policy" not in rows.columns
+    assert sorted(configurations(rows)["label"].to_list()) == [
+        "parallel scale=0.5", "parallel scale=2", "sync scale=0.5", "sync scale=2"]
+    assert "best" in summarize(rows).render("t").lower()
+
+
 # -- command line --------------------------------------------------------------------------------
 
 

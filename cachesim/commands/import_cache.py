@@ -13,18 +13,23 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
-from cachesim.cachefiles import TransitionTable, load_cache_file
 from cachesim.commands import COMMANDS
 from cachesim.errors import ConfigError
-from cachesim.locality import SCHEMA_VERSION, context_stat
-from cachesim.prefill import DEFAULT_FIELD_MAPS, Prefill
+
+if TYPE_CHECKING:
+    from cachesim.cachefiles import TransitionTable
+
+# The library modules (the trace reader: polars, mcap) are imported by the functions that use them:
+# ``--help`` loads none of them.
 
 
 def summarize(table: TransitionTable, out: TextIO, *, top: int = 3) -> None:
     """The readable summary of one table: what it is, then one line per from-key with its
     top successors (share of all transitions, share among the top ``top``)."""
+    from cachesim.locality import context_stat
+
     who = f", role {table.role}" if table.role else ""
     print(f"{table.source}: {table.format}, benchmark {table.benchmark or '?'}{who}", file=out)
     n_entries = sum(len(b.successors) for b in table.blocks.values())
@@ -63,6 +68,8 @@ def summarize(table: TransitionTable, out: TextIO, *, top: int = 3) -> None:
 
 
 def _field_map(specs: list[str] | None, table: TransitionTable) -> dict[str, str | None] | None:
+    from cachesim.prefill import DEFAULT_FIELD_MAPS
+
     if not specs:
         return None
     fmap = dict(DEFAULT_FIELD_MAPS.get(table.format, {}))
@@ -75,6 +82,10 @@ def _field_map(specs: list[str] | None, table: TransitionTable) -> dict[str, str
 
 
 def run(args: argparse.Namespace) -> int:
+    from cachesim.cachefiles import load_cache_file
+    from cachesim.locality import SCHEMA_VERSION
+    from cachesim.prefill import Prefill
+
     tables = [load_cache_file(f, strict=not args.lenient) for f in args.files]
     out = sys.stdout
     if args.json:

@@ -13,10 +13,17 @@ from collections import Counter
 
 from cachesim.commands import COMMANDS
 from cachesim.errors import CachesimError, ConfigError
-from cachesim.importers import FORMATS, LatencyRule, find, write_episode
+
+# The importers (and the trace writer and validator under them: polars, mcap, jsonschema) are
+# imported by run(): ``--help`` loads none of them.
+LOG_FORMATS: tuple[str, ...] = ("agenticcache", "decision-log", "otel")
+"""The choices of ``--format``: :data:`cachesim.importers.FORMATS` (tests/test_cli.py checks they
+agree), spelled here so that building the parser imports nothing."""
 
 
 def run(args: argparse.Namespace) -> int:
+    from cachesim.importers import LatencyRule, find, write_episode
+
     if args.seconds_per_step is not None and not args.seconds_per_step > 0:
         raise ConfigError(f"--seconds-per-step must be > 0; got {args.seconds_per_step!r}")
     rule = LatencyRule.parse(args.latency)
@@ -58,7 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "and write one validated trace per episode, saying what was assumed.")
     p.add_argument("sources", nargs="+", metavar="SOURCE", help="run folders (or folders holding them), decision logs, OTLP JSON files")
     p.add_argument("--out", required=True, metavar="DIR", help="where the traces go (created if needed)")
-    p.add_argument("--format", choices=FORMATS, help="the log format (default: detected)")
+    p.add_argument("--format", choices=LOG_FORMATS, help="the log format (default: detected)")
     p.add_argument("--map", metavar="MAPPING.toml", help="column mapping of a decision log, or [otel] settings of spans (docs/import.md)")
     p.add_argument("--latency", default="output-tokens", metavar="RULE",
                    help="how measured wall time is spread over calls without a latency: output-tokens "

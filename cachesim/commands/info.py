@@ -5,11 +5,16 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING
 
 from cachesim.commands import COMMANDS
 from cachesim.errors import TraceError
-from cachesim.trace.reader import trace_paths
-from cachesim.trace.summary import TraceSummary, summarize
+
+if TYPE_CHECKING:
+    from cachesim.trace.summary import TraceSummary
+
+# The library modules (the trace reader: polars, mcap) are imported by the functions that use them:
+# ``--help`` loads none of them.
 
 SCHEMA_VERSION = 1
 
@@ -55,6 +60,9 @@ def _table(rows: list[TraceSummary]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cachesim.trace.reader import trace_paths
+    from cachesim.trace.summary import summarize
+
     try:
         paths = trace_paths(args.paths, include_train=True)
     except TraceError as exc:

@@ -12,19 +12,19 @@ import argparse
 import json
 import sys
 from collections.abc import Iterable
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from cachesim.commands import COMMANDS
 from cachesim.errors import ConfigError
-from cachesim.locality import (
-    GROUP_KEYS,
-    NgramStats,
-    SequenceItem,
-    episode_sequences,
-    grouped_ngram_stats,
-    locality_json,
-    ngram_stats,
-)
+
+if TYPE_CHECKING:
+    from cachesim.locality import NgramStats, SequenceItem
+
+# cachesim.locality (and the trace reader under it: polars, mcap) is imported by the functions that
+# use it: ``--help`` loads none of it.
+BY_KEYS: tuple[str, ...] = ("role", "agent", "benchmark", "episode")
+"""The choices of ``--by``: :data:`cachesim.locality.GROUP_KEYS` (tests/test_cli.py checks they agree),
+spelled here so that building the parser imports nothing."""
 
 
 def compute(
@@ -38,6 +38,8 @@ def compute(
     condition: str | None = None,
 ) -> NgramStats | dict[str, NgramStats]:
     """The statistics the command prints: one set, or one per group when ``by`` is given."""
+    from cachesim.locality import grouped_ngram_stats, ngram_stats
+
     kw: dict[str, Any] = dict(max_n=n, top_k=top, collapse=collapse, start_token=start,
                               condition_field=condition)
     if by:
@@ -69,6 +71,7 @@ def render(stats: NgramStats, out: TextIO, *, title: str | None = None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cachesim.locality import NgramStats, episode_sequences, locality_json
     from cachesim.trace import read_episodes
 
     if args.n < 1:
@@ -103,7 +106,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--n", type=int, default=2, help="largest n-gram order (statistics for 1..n; default 2)")
     p.add_argument("--top", type=int, default=3, help="k of the top-k shares (default 3)")
     p.add_argument("--json", action="store_true", help="print the locality JSON object")
-    p.add_argument("--by", action="append", choices=GROUP_KEYS, help="split by a group key (repeatable)")
+    p.add_argument("--by", action="append", choices=BY_KEYS, help="split by a group key (repeatable)")
     p.add_argument("--collapse", action="store_true",
                    help="drop consecutive duplicate plan types first (as the published counts do)")
     p.add_argument("--start", metavar="TOKEN", default=None,

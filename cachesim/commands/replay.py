@@ -18,16 +18,17 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import polars as pl
-
-from cachesim.commands import COMMANDS
-from cachesim.engine import BLOCKING_MODES, EngineConfig
+from cachesim.commands import COMMANDS, add_model_file_option, load_model_files
+from cachesim.engine_config import BLOCKING_MODES, EngineConfig
 from cachesim.errors import ConfigError
-from cachesim.metrics import AGGREGATE_KEYS
-from cachesim.pricing import PriceTable
-from cachesim.trace import read_episodes, trace_paths, without_training
+
+if TYPE_CHECKING:
+    import polars as pl
+
+# What replays (polars, the trace reader, the engine and its numba kernels) is imported by the
+# functions that need it: ``cachesim replay --help`` loads none of it.
 
 SCHEMA_VERSION = 1
 DEFAULT_STRATEGIES = "sync,parallel,speculative,agenticcache"
@@ -60,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "synchronous loop); agent: only the waiting agent idles (default: %(default)s)")
     p.add_argument("--undo-steps", type=int, default=0, help="steps spent undoing a wrong plan (default: 0)")
     p.add_argument("--model", default=None, help="planner model queried (default: each trace's own)")
+    add_model_file_option(p)
     p.add_argument("--prices", default=None, metavar="FILE", help="JSON {model: [usd_in_per_1M, usd_out_per_1M]} added to the defaults")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--events", default=None, metavar="OUT.parquet", help="write the per-decision event log of every strategy")
@@ -134,6 +136,8 @@ def groups_table(rows: list[dict[str, Any]]) -> str:
 def _frames(results: dict[str, Any], models: list[str]) -> tuple[pl.DataFrame, pl.DataFrame]:
     """Every strategy's per-episode and per-agent frames in one each, with ``strategy`` and
     ``model`` (the planner queried: ``--model`` or each trace's own) in front."""
+    import polars as pl
+
     eps, agents = [], []
     for n, r in results.items():
         e = r.episodes.with_columns(pl.lit(n).alias("strategy"), pl.Series("model", models))
@@ -146,6 +150,8 @@ def _frames(results: dict[str, Any], models: list[str]) -> tuple[pl.DataFrame, p
 
 def _stats(episodes: pl.DataFrame) -> pl.DataFrame:
     """Rows per benchmark x model x strategy, then each strategy pooled (benchmark and model null)."""
+    import polars as pl
+
     from cachesim.report import episode_stats
 
     keys = ["benchmark", "model", "strategy"]
@@ -189,8 +195,15 @@ def write_run_folder(out: str, config: dict[str, Any], doc: dict[str, Any], fram
 
 
 def run(args: argparse.Namespace) -> int:
+    import polars as pl
+
+    from cachesim.metrics import AGGREGATE_KEYS
+    from cachesim.pricing import PriceTable
     from cachesim.replay import replay
     from cachesim.strategies import STRATEGIES
+    from cachesim.trace import read_episodes, trace_paths, without_training
+
+    load_model_files(args)
 
     names = [s.strip() for s in args.strategy.split(",") if s.strip()]
     if not names:

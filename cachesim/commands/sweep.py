@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from cachesim.commands import COMMANDS
+from cachesim.commands import COMMANDS, add_model_file_option, load_model_files
 from cachesim.errors import ConfigError
 
 
@@ -37,6 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="decode episodes in batches instead of keeping them (flat memory for large corpora)")
     stream.add_argument("--no-stream", dest="stream", action="store_false",
                         help="keep every corpus decoded in each worker")
+    add_model_file_option(p)
     p.add_argument("--dry-run", action="store_true", help="validate and print the trials to run, run nothing")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
@@ -54,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--address names a Ray cluster; use it with --executor ray")
     if not args.dry_run:
         prestart(args.executor, args.workers)
+    load_model_files(args)
     plan = load_sweep(args.sweep)
     out = args.out if args.out is not None else default_out(plan)
     n_eps = sum(len(c.traces) for c in plan.corpora.values())

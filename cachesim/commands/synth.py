@@ -6,12 +6,12 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from cachesim.commands import COMMANDS
+from cachesim.commands import COMMANDS, add_model_file_option, load_model_files
 from cachesim.errors import ConfigError
 from cachesim.llm_models import MODELS
-from cachesim.synth import benchmark_names
-from cachesim.synth.bundle import PRESETS, build_bundle
-from cachesim.synth.generator import generate
+
+# The generator and the benchmark profiles (polars, the trace writer) are imported by run():
+# ``cachesim synth --help`` loads neither.
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,15 +22,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "prefill) come from a disjoint seed stream and go to OUT/train.",
     )
     p.add_argument("--benchmark", metavar="NAME",
-                   help=f"benchmark profile ({', '.join(benchmark_names()) or 'none registered'}); required "
-                        "without --preset, which otherwise writes every benchmark")
-    p.add_argument("--preset", choices=sorted(PRESETS), metavar="NAME",
+                   help="benchmark profile (tdw-mat, tdw-cook, tdw-game, behavior-1k, or a registered one; an "
+                        "unknown name lists them); required without --preset, which otherwise writes every benchmark")
+    p.add_argument("--preset", metavar="NAME",
                    help="a whole corpus, every benchmark x model in OUT/<benchmark>/<model>/ with train/ "
                         "episodes: 'paper' (44 / 18 / 9 / 36 evaluation and 4 / 2 / 1 / 4 training "
                         "episodes for tdw-mat / tdw-cook / tdw-game / behavior-1k) or 'bundle' (the shipped "
                         "traces/); --seed applies, --model/--episodes/--train-episodes do not")
     p.add_argument("--model", default="gpt-5", metavar="NAME",
-                   help=f"planner model preset ({', '.join(sorted(MODELS))}; default gpt-5)")
+                   help=f"planner model preset ({', '.join(sorted(MODELS))}; default gpt-5), or one of --model-file")
+    add_model_file_option(p)
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes (default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output directory")
@@ -40,9 +41,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cachesim.synth.bundle import PRESETS, build_bundle
+    from cachesim.synth.generator import generate
+
     if args.seed < 0:
         raise ConfigError(f"--seed must be >= 0; got {args.seed}")
+    load_model_files(args)
     if args.preset is not None:
+        if args.preset not in PRESETS:
+            raise ConfigError(f"--preset: unknown preset {args.preset!r} (known: {', '.join(sorted(PRESETS))})")
         cfg = dataclasses.replace(PRESETS[args.preset], seed=args.seed)
         paths = build_bundle(args.out, cfg, benchmarks=[args.benchmark] if args.benchmark else None)
         n_train = sum(1 for p in paths if p.parent.name == "train")

@@ -6,10 +6,15 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from cachesim.commands import COMMANDS
-from cachesim.trace.reader import TRACE_SUFFIX, trace_paths
-from cachesim.trace.validate import Problem, validate_file
+
+if TYPE_CHECKING:
+    from cachesim.trace.validate import Problem
+
+# The library modules (the trace reader: polars, mcap, jsonschema) are imported by the functions that use them:
+# ``--help`` loads none of them.
 
 SCHEMA_VERSION = 1
 
@@ -25,6 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _files(paths: list[str]) -> tuple[list[str], list[Problem]]:
+    from cachesim.trace.reader import TRACE_SUFFIX, trace_paths
+    from cachesim.trace.validate import Problem
+
     files: list[str] = []
     missing: list[Problem] = []
     for raw in paths:
@@ -42,6 +50,8 @@ def _files(paths: list[str]) -> tuple[list[str], list[Problem]]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cachesim.trace.validate import validate_file
+
     files, problems_by_arg = _files(args.paths)
     results = {f: validate_file(f, max_problems=args.max_problems) for f in files}
     bad = bool(problems_by_arg) or any(results.values())

@@ -24,39 +24,11 @@ import numpy as np
 from cachesim.draws import draw_buffers
 from cachesim.engine import layout as L
 from cachesim.engine.link import jit_disabled, kernel
+from cachesim.engine_config import BLOCKING_MODES, EngineConfig  # noqa: F401 - re-exported by cachesim.engine
 from cachesim.episode_data import EpisodeData
 from cachesim.errors import CachesimError, ConfigError
 
-BLOCKING_MODES = ("agent", "world")
 NO_POLICY = "cachesim.engine.nopolicy"
-
-
-@dataclass(frozen=True)
-class EngineConfig:
-    """Engine-level modelling choices.
-
-    ``blocking``: ``agent`` (only the waiting agent idles; the environment pauses when every
-    agent with work left waits on the LLM) or ``world`` (any blocking wait pauses the
-    environment for all agents, as the recorded synchronous planner did). ``undo_steps``: steps
-    an agent spends undoing after a wrong plan ends or is replaced. ``record_events``: keep the
-    per-decision event log and the plan log. ``max_events``: a guard against a strategy that
-    never lets time advance. ``skip_unproductive``: a plan the recorded planner did not choose
-    (a cache hit, a draft) that is the agent's next productive reference plan, with only
-    unproductive decisions before it, serves that decision and skips them, their steps and their
-    calls (``docs/model.md``, the imperfect reference); off, it is a wrong plan (the first rule).
-    """
-
-    blocking: str = "world"
-    undo_steps: int = 0
-    record_events: bool = True
-    max_events: int = 50_000_000
-    skip_unproductive: bool = True
-
-    def __post_init__(self) -> None:
-        if self.blocking not in BLOCKING_MODES:
-            raise ConfigError(f"engine: blocking must be one of {BLOCKING_MODES}; got {self.blocking!r}")
-        if self.undo_steps < 0:
-            raise ConfigError(f"engine: undo_steps must be >= 0; got {self.undo_steps!r}")
 
 
 @dataclass(frozen=True)

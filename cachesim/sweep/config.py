@@ -55,7 +55,8 @@ from typing import Any
 from cachesim.delay import DELAYS
 from cachesim.engine import EngineConfig
 from cachesim.errors import CachesimError, ConfigError
-from cachesim.llm_models import get_model
+from cachesim.llm_models import ModelPreset, get_model, user_models
+from cachesim.model_files import preset_json
 from cachesim.policies import POLICIES, WarmStart
 from cachesim.pricing import PriceTable
 from cachesim.spec import config_json, make_config
@@ -133,6 +134,9 @@ class SweepPlan:
     warm_starts: dict[tuple[str, int], WarmStart] = field(default_factory=dict)
     stream: bool | None = None
     duplicates: int = 0
+    models: tuple[ModelPreset, ...] = ()
+    """The models registered beyond the presets when the plan was made (``--model-file``): the
+    workers register them too, and a trial on one hashes its whole description."""
 
     def trial_ids(self) -> list[str]:
         return [t.id for t in self.trials]
@@ -210,6 +214,8 @@ class _Builder:
 
         warm_starts: dict[tuple[str, int], WarmStart] = {}
         prices = _json(PriceTable.default().to_json())
+        user = user_models()
+        models_json = _json({n: preset_json(m) for n, m in user.items()}) if user else None
         setups: dict[tuple[int, ...], _Setup] = {}
         trials: list[Trial] = []
         seen: set[str] = set()
@@ -224,7 +230,7 @@ class _Builder:
                             skey = (id(s_cfg), id(p_cfg), warm, id(d_cfg), id(e_cfg), id(model))
                             setup = setups.get(skey)
                             if setup is None:
-                                setup = setups[skey] = _setup(s_cfg, p_cfg, warm, d_cfg, e_cfg, model, prices)
+                                setup = setups[skey] = _setup(s_cfg, p_cfg, warm, d_cfg, e_cfg, model, prices, models_json)
                             t = _trial(corpus, seed, setup, s_cfg, p_cfg, warm, d_cfg, e_cfg, model)
                             if t.id in seen:
                                 dup += 1
@@ -232,7 +238,8 @@ class _Builder:
                             seen.add(t.id)
                             trials.append(t)
         return SweepPlan(name=name, source=source, corpora=corpora, trials=tuple(trials), warm_starts=warm_starts,
-                         stream=None if stream == "auto" else bool(stream), duplicates=dup)
+                         stream=None if stream == "auto" else bool(stream), duplicates=dup,
+                         models=tuple(user.values()))
 
     # ---- scalars --------------------------------------------------------------------------
 
@@ -410,7 +417,9 @@ class _Setup:
 
 
 def _setup(s_cfg: Any, p_cfg: Any | None, warm: bool, d_cfg: Any, e_cfg: EngineConfig, model: str | None,
-           prices: str) -> _Setup:
+           prices: str, models: str | None = None) -> _Setup:
+    """``models``: the JSON of the models registered beyond the presets, hashed only when there
+    are any (a sweep of the presets keeps the ids it had)."""
     parts = {
         "cachesim_version": _json(__version__),
         "strategy": _json({"name": s_cfg.name, "options": _options(s_cfg)}),
@@ -421,6 +430,8 @@ def _setup(s_cfg: Any, p_cfg: Any | None, warm: bool, d_cfg: Any, e_cfg: EngineC
         "target_model": _json(model),
         "prices": prices,
     }
+    if models is not None:
+        parts["models"] = models
     cols: list[tuple[str, Any, str]] = [("target_model", model, "str"), ("strategy", s_cfg.name, "str")]
     cols += _plugin_columns("strategy", s_cfg)
     if p_cfg is not None:

@@ -162,7 +162,7 @@ def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bo
         else:
             size = max(1, min(MAX_CHUNK, math.ceil(len(group) / (workers * TASKS_PER_WORKER))))
         for i in range(0, len(group), size):
-            tasks.append(Task(ref, tuple(_task(plan, t) for t in group[i:i + size])))
+            tasks.append(Task(ref, tuple(_task(plan, t) for t in group[i:i + size]), plan.models))
     return tasks
 
 

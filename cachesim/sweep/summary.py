@@ -135,7 +135,7 @@ def _labels(configs: pl.DataFrame, cols: list[str]) -> list[str]:
         if c in CONFIG_PREFIXES:
             if configs[c].drop_nulls().n_unique() > 1:
                 shown[c] = everywhere
-        elif kind in ("strategy", "policy", "delay"):
+        elif kind in ("strategy", "policy", "delay") and kind in configs.columns:   # no policy column: no strategy had one
             groups = configs.group_by(kind).agg(pl.col(c).n_unique().alias("n")).filter(pl.col("n") > 1)
             if groups.height:
                 shown[c] = set(groups[kind].to_list())

@@ -21,6 +21,7 @@ import numpy as np
 import polars as pl
 
 from cachesim.engine import EngineConfig, LaneSet, replay_lanes
+from cachesim.llm_models import ModelPreset, register_model
 from cachesim.metrics import Metrics
 from cachesim.policies import WarmStart
 from cachesim.pricing import PriceTable
@@ -70,8 +71,12 @@ class TrialTask:
 
 @dataclass(frozen=True)
 class Task:
+    """Trials on one corpus; ``models``: the user's models they may name (registered by the
+    worker before it replays, since a worker process does not see the parent's registrations)."""
+
     corpus: CorpusRef
     trials: tuple[TrialTask, ...]
+    models: tuple[ModelPreset, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -118,6 +123,8 @@ def run_task(task: Task) -> TaskResult:
     The rows are the ``episodes`` frame of each trial's :class:`~cachesim.replay.Result`, with
     the trial's columns in front, computed for all the trials of a batch at once (one
     :class:`~cachesim.metrics.Metrics` over every trial x episode) instead of one result each."""
+    for m in task.models:
+        register_model(m, replace=True)
     ref = task.corpus
     lanes = LaneSet([plan_lane(t.strategy, t.policy, t.delay, t.seed, warm=_same_warm(t.warm), engine=t.engine,
                                target_model=t.target_model, record_events=False) for t in task.trials])
