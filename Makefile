@@ -7,7 +7,10 @@ TRACES := traces
 PAPER_TRACES ?= .cache/traces-paper
 EXTRAS ?= dev
 
-.PHONY: demo test lint traces traces-paper bench figures clean install
+NB_STAMP := $(VENV)/.notebooks-stamp
+LAB_ARGS ?=
+
+.PHONY: demo test lint traces traces-paper bench figures clean install lab notebooks
 
 $(STAMP): pyproject.toml $(VENV)/.extras-$(EXTRAS)
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "cachesim needs Python >= 3.11; set PYTHON=python3.11")'
@@ -55,6 +58,26 @@ bench: $(STAMP)
 	@echo "[ingest] start"; $(PY) -m cachesim.trace.bench $(TRACES); echo "[ingest] end"
 	$(PY) -m cachesim.bench
 	$(PY) -m cachesim.sweep.bench --workdir .bench
+
+# The notebooks extra (JupyterLab, nbconvert) and the envs extra (babyai.ipynb records BabyAI
+# episodes with minigrid), on top of $(EXTRAS): once, and again when pyproject.toml changes.
+$(NB_STAMP): pyproject.toml $(STAMP)
+	@echo "installing the 'notebooks' and 'envs' extras into $(VENV) (JupyterLab, nbconvert, minigrid; a minute or two the first time)"
+	$(PY) -m pip install --quiet -e '.[notebooks,envs]'
+	@touch $@
+
+# JupyterLab on notebooks/ (they write to notebooks/out/, never over figures/); LAB_ARGS="--no-browser" etc.
+lab: $(NB_STAMP)
+	cd notebooks && ../$(VENV)/bin/jupyter lab $(LAB_ARGS)
+
+# Every notebook executed headless, top to bottom; the executed copies (with their outputs) go to
+# notebooks/out/executed/, the notebooks themselves stay without outputs.
+notebooks: $(NB_STAMP)
+	@for nb in notebooks/*.ipynb; do \
+	  echo "== $$nb"; \
+	  $(VENV)/bin/jupyter nbconvert --to notebook --execute --ExecutePreprocessor.timeout=600 \
+	    --output-dir notebooks/out/executed "$$nb" || exit 1; \
+	done
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

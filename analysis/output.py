@@ -188,6 +188,28 @@ def save_json(obj: object, out_dir: str | os.PathLike[str], name: str) -> Path:
     return p
 
 
+TABLE_ROWS = 200
+"""Rows a displayed table shows whole (the paper's tables have at most a few dozen); a longer
+frame shows its first and last rows, as polars and pandas do by default."""
+
+
+def whole_tables(rows: int = TABLE_ROWS) -> None:
+    """Make polars and pandas display every column of a table, up to ``rows`` rows, and cells
+    unabridged, in a notebook's HTML and in text. Their defaults cut what a recipe returns:
+    polars shows 8 columns in text (Table 2's ``success (%)`` became ``…``) and 25 rows in HTML
+    (Table 2 has 48), and wraps or shortens long cells. A notebook calls it once, first."""
+    import pandas as pd
+
+    pl.Config.set_tbl_cols(-1)
+    pl.Config.set_tbl_rows(rows)
+    pl.Config.set_fmt_str_lengths(1000)
+    pl.Config.set_tbl_width_chars(10_000)
+    pd.set_option("display.max_columns", None)
+    pd.set_option("display.max_rows", rows)
+    pd.set_option("display.max_colwidth", None)
+    pd.set_option("display.width", 10_000)
+
+
 def show(fig: Figure, out_dir: str | os.PathLike[str], name: str):
     """Save ``fig`` (:func:`save_figure`) and return the PNG as an IPython image, so that a
     notebook cell shows exactly the file that was written (the Agg backend draws nothing on

@@ -174,5 +174,8 @@ def load_model_files(paths: Iterable[str | os.PathLike[str]]) -> list[ModelPrese
 
 
 def preset_json(preset: ModelPreset) -> dict[str, Any]:
-    """A preset as plain JSON values (what a sweep's trial id hashes for a user's model)."""
-    return asdict(preset)
+    """A preset's numbers as plain JSON values, without its ``notes`` (which name the file): what a
+    sweep's trial id hashes for a user's model, so that renaming the file keeps the ids."""
+    doc = asdict(preset)
+    del doc["notes"]
+    return doc

@@ -409,3 +409,24 @@ def test_cachesim_never_imports_matplotlib() -> None:
 def test_nan_and_large_numbers_in_tables(tmp_path: Path) -> None:
     md, _ = save_table(pl.DataFrame({"a": ["x"], "b": [2913.7], "c": [math.nan]}), tmp_path, "t", "c")
     assert "| x | 2914 | - |" in md.read_text()
+
+
+def test_whole_tables_shows_every_column_and_row_of_a_paper_table() -> None:
+    """Polars' defaults hide all but 8 columns in text (Table 2's success column) and show 25
+    rows in HTML (Table 2 has 48); pandas' cut too. In a fresh interpreter: the options are global."""
+    code = """
+import pandas as pd, polars as pl
+from analysis.output import whole_tables
+df = pl.DataFrame({f"column {i}": [f"a long cell value {j} of column {i}" for j in range(48)] for i in range(12)})
+before = repr(df), df._repr_html_()
+assert "…" in before[0] and "&hellip;" in before[1]
+whole_tables()
+text, html, pd_text = repr(df), df._repr_html_(), repr(df.to_pandas())
+assert "…" not in text and "&hellip;" not in html and "..." not in pd_text, (text, pd_text)
+assert all(f"column {i}" in t for i in range(12) for t in (text, html, pd_text))
+assert html.count("<tr>") == 2 + 48 and "a long cell value 47 of column 11" in text  # names, dtypes, rows
+"""
+    repo = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=repo,
+                          env={**os.environ, "PYTHONPATH": str(repo)}, timeout=120)
+    assert proc.returncode == 0, proc.stderr

@@ -249,7 +249,11 @@ def test_sweep_workers_replay_a_file_model_and_its_ids_hash_the_file(tmp_path: P
     again = read_results(single).sort("target_model", "episode")
     assert again.drop("elapsed_s", strict=False).equals(rows.drop("elapsed_s", strict=False))
 
-    # another description of my-model is another trial; a sweep of the presets hashes no model
+    # the same numbers from a file of another name are the same trials; other numbers are others;
+    # a sweep of the presets hashes no model
+    renamed = _write(tmp_path, EXAMPLE.read_text(encoding="utf-8"), "renamed.toml")
+    load_model_files([renamed])
+    assert set(load_sweep(sweep).trial_ids()) == ids
     slower = _write(tmp_path, EXAMPLE.read_text(encoding="utf-8").replace("median_s = 12.0", "median_s = 13.0"),
                     "slower.toml")
     load_model_files([slower])

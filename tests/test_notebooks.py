@@ -69,6 +69,33 @@ def test_writes_to_its_own_folder_not_figures(name: str) -> None:
     assert 'os.environ.get("CACHESIM_FIGURES", "out")' in code, f"{name}: OUT should default to notebooks/out"
 
 
+def _is_cut_table(data: dict) -> bool:
+    """Whether a displayed polars or pandas frame leaves out columns or rows (``…`` in its text,
+    ``&hellip;`` or ``...`` cells in its HTML)."""
+    text, html = "".join(data.get("text/plain", "")), "".join(data.get("text/html", ""))
+    frame = text.startswith("shape:") or "dataframe" in html
+    return frame and ("…" in text or "&hellip;" in html or "<td>...</td>" in html or "<th>...</th>" in html)
+
+
+def test_cut_tables_are_recognised() -> None:
+    import polars as pl
+
+    wide = pl.DataFrame({f"c{i}": list(range(30)) for i in range(12)})
+    with pl.Config():
+        assert _is_cut_table({"text/plain": repr(wide), "text/html": wide._repr_html_()})
+        pl.Config.set_tbl_cols(-1)
+        pl.Config.set_tbl_rows(100)
+        assert not _is_cut_table({"text/plain": repr(wide), "text/html": wide._repr_html_()})
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_first_cell_shows_whole_tables(name: str) -> None:
+    nbformat = _require("nbformat")
+    nb = nbformat.read(NOTEBOOKS / name, as_version=4)
+    first = next(c for c in nb.cells if c.cell_type == "code")
+    assert "whole_tables()" in first.source, f"{name}: call analysis.output.whole_tables() in the first code cell"
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_notebook_runs(name: str, traces: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     nbformat = _require("nbformat")
@@ -89,6 +116,29 @@ def test_notebook_runs(name: str, traces: Path, tmp_path: Path, monkeypatch: pyt
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors, f"{name}: {errors[0]['ename']}: {errors[0]['evalue']}"
     assert elapsed < TIMEOUT_S, f"{name} took {elapsed:.1f} s (limit {TIMEOUT_S} s)"
+    cut = [name for c in nb.cells if c.cell_type == "code" for o in c.outputs
+           if o.output_type == "execute_result" and _is_cut_table(o.get("data", {}))]
+    assert not cut, f"{name}: a displayed table is cut (call analysis.output.whole_tables() first)"
     written = sorted(p.name for p in tmp_path.iterdir())
     assert any(n.endswith(".png") for n in written) or any(n.endswith(".md") for n in written), written
 
+
+
+def test_the_notebooks_extra_and_make_targets_run_them() -> None:
+    """The README's way to run a notebook: `make lab` (JupyterLab) or `make notebooks` (each one
+    executed headless by nbconvert), with the `notebooks` extra installing both."""
+    import shutil
+    import subprocess
+    import tomllib
+
+    extras = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    names = {d.split(">")[0].split("=")[0] for d in extras["notebooks"]}
+    assert {"jupyterlab", "nbconvert", "ipykernel"} <= names
+    readme = (REPO / "README.md").read_text()
+    assert "`make lab`" in readme and "`make notebooks`" in readme
+    if shutil.which("make") is None:
+        pytest.skip("make is not installed")
+    dry = subprocess.run(["make", "-n", "lab", "notebooks"], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert dry.returncode == 0, dry.stderr
+    assert "pip install --quiet -e '.[notebooks,envs]'" in dry.stdout or (REPO / ".venv" / ".notebooks-stamp").exists()
+    assert "jupyter lab" in dry.stdout and "jupyter nbconvert --to notebook --execute" in dry.stdout
