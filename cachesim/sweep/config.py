@@ -136,7 +136,7 @@ class SweepPlan:
     duplicates: int = 0
     models: tuple[ModelPreset, ...] = ()
     """The models registered beyond the presets when the plan was made (``--model-file``): the
-    workers register them too, and a trial on one hashes its whole description."""
+    workers register them too, and every trial's id hashes their numbers."""
 
     def trial_ids(self) -> list[str]:
         return [t.id for t in self.trials]
