@@ -109,3 +109,14 @@ def test_the_generator_continues_failed_episodes_without_changing_the_run_within
     ra, rb = (replay(str(p), strategy="sync", delay="recorded") for p in (a, b))
     assert ra.totals == rb.totals
     assert rb.episodes["latency_s"].to_list() == [cont.info.wall_clock_us / 1e6]
+
+
+def test_synth_help_states_the_generators_continuation() -> None:
+    import subprocess
+    import sys
+
+    from cachesim.synth.generator import CONTINUATION
+
+    out = subprocess.run([sys.executable, "-m", "cachesim.cli", "synth", "--help"], capture_output=True, text=True,
+                         check=True).stdout
+    assert f"default {CONTINUATION:g}, the generator's CONTINUATION" in " ".join(out.split())
