@@ -8,12 +8,17 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import warnings
 from collections.abc import Sequence
 
 from cachesim.commands import COMMANDS
-from cachesim.errors import CachesimError
+from cachesim.errors import REQUIRE_CRC_ENV, CachesimError
 from cachesim.version import __version__
+
+EXIT_BROKEN_PIPE = 141
+"""Exit status when standard output is closed before a command has printed everything."""
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
@@ -25,6 +30,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         description="Trace-driven simulator for plan caching in LLM-driven embodied agents.",
     )
     parser.add_argument("--version", action="version", version=f"cachesim {__version__}")
+    parser.add_argument("--require-crc", action="store_true",
+                        help="refuse trace files that carry no checksums (default: read them with a warning)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     if only is not None:
@@ -41,17 +48,48 @@ def _command_name(argv: Sequence[str]) -> str | None:
     return module if module in COMMANDS else None
 
 
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: object = None, line: str | None = None) -> None:
+    """Warnings as one line each, ``cachesim: warning: what``, without the source location."""
+    print(f"cachesim: warning: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(_command_name(argv))
     args = parser.parse_args(argv)
+    shown = warnings.showwarning
+    before = os.environ.get(REQUIRE_CRC_ENV)
+    if args.require_crc:
+        os.environ[REQUIRE_CRC_ENV] = "1"   # inherited by sweep workers
+    warnings.showwarning = _show_warning
+    try:
+        return _run(args)
+    finally:
+        warnings.showwarning = shown
+        if args.require_crc:
+            if before is None:
+                os.environ.pop(REQUIRE_CRC_ENV, None)
+            else:
+                os.environ[REQUIRE_CRC_ENV] = before
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         return int(args.func(args) or 0)
     except CachesimError as exc:
         print(f"cachesim {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:
-        return 0
+        # The reader of our output went away (``cachesim validate DIR | head``): what the command
+        # found was not all delivered, so this is never success. Exit as a process killed by
+        # SIGPIPE does (128 + 13), and point stdout at /dev/null so that Python's final flush
+        # prints no second error.
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return EXIT_BROKEN_PIPE
 
 
 if __name__ == "__main__":

@@ -69,3 +69,14 @@ class LogError(CachesimError):
         if field:
             where.append(f"field {field!r}")
         super().__init__(": ".join([*where, message]))
+
+
+class UncheckedTraceWarning(UserWarning):
+    """A trace was read that carries no checksums, so damage to it could go unnoticed
+    (``cachesim --require-crc`` refuses such files instead)."""
+
+
+REQUIRE_CRC_ENV = "CACHESIM_REQUIRE_CRC"
+"""Set to ``1`` (``cachesim --require-crc``) to refuse traces without checksums instead of
+warning (:func:`cachesim.trace.records.require_crc`). An environment variable, so that sweep
+worker processes inherit it."""

@@ -26,14 +26,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from cachesim.cachefiles.model import TransitionTable
 from cachesim.errors import CacheFileError, ConfigError
+from cachesim.fileio import write_text_atomic
 from cachesim.jsondoc import JsonDoc, type_name
 
 SCHEMA_VERSION = 1
@@ -298,19 +297,7 @@ class Prefill:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the JSON form atomically (a temporary file beside the target, then renamed)."""
-        target = Path(path)
-        text = self.dumps()
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(text)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_text_atomic(path, self.dumps())
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Prefill:

@@ -89,9 +89,11 @@ def _recompress(src, dst, compression):
     return dst
 
 
+@pytest.mark.filterwarnings("ignore::cachesim.errors.UncheckedTraceWarning")
 def test_lz4_compressed_traces_read_like_zstd_ones(tmp_path):
-    """mcap's own writer makes lz4 chunks; the reader reads them to the same episode, and a
-    corrupt one is an error naming the file and the chunk."""
+    """mcap's own writer makes lz4 chunks (and no data-section CRC, so the chunk's own check
+    is what finds the damage); the reader reads them to the same episode, and a corrupt one is
+    an error naming the file and the chunk."""
     from mcap.writer import CompressionType
 
     src = write_small(tmp_path / "z.mcap")

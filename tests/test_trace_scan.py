@@ -109,6 +109,7 @@ _layouts = st.fixed_dictionaries({
 })
 
 
+@pytest.mark.filterwarnings("ignore::cachesim.errors.UncheckedTraceWarning")
 @settings(max_examples=60, deadline=None)
 @given(_messages, _layouts)
 def test_messages_match_the_mcap_library(msgs, layout):
@@ -126,6 +127,7 @@ def test_messages_match_the_mcap_library(msgs, layout):
     assert c.message_count == len(msgs)
 
 
+@pytest.mark.filterwarnings("ignore::cachesim.errors.UncheckedTraceWarning")
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_messages.filter(bool), st.booleans(), st.data())
 def test_damage_without_checksums_is_a_trace_error(msgs, chunked, data):

@@ -48,7 +48,7 @@ def write_raw(path: Path, record: dict[str, Any] | None, messages: list[tuple[st
               *, schema_names: dict[str, str] | None = None, version: str | None = None) -> Path:
     """Write an MCAP file with arbitrary content: no rule of the format is enforced."""
     with open(path, "wb") as f:
-        w = Writer(f, compression=CompressionType.ZSTD)
+        w = Writer(f, compression=CompressionType.ZSTD, enable_data_crcs=True)
         w.start(profile=S.PROFILE, library="tests")
         sids = {name: w.register_schema(name=name, encoding="jsonschema", data=S.schema_bytes(sch))
                 for name, sch in S.SCHEMAS_BY_NAME.items()}

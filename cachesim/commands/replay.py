@@ -25,6 +25,7 @@ import polars as pl
 from cachesim.commands import COMMANDS
 from cachesim.engine import BLOCKING_MODES, EngineConfig
 from cachesim.errors import ConfigError
+from cachesim.fileio import PARQUET_MAGIC, atomic_write, check_output
 from cachesim.metrics import AGGREGATE_KEYS
 from cachesim.pricing import PriceTable
 from cachesim.trace import read_episodes, trace_paths, without_training
@@ -203,6 +204,9 @@ def run(args: argparse.Namespace) -> int:
     paths = trace_paths(args.traces)
     if args.prefill:
         paths = without_training(paths, trace_paths([x for x in args.prefill if not str(x).lower().endswith(".json")]))
+    if args.events:
+        inputs = [*paths, *(args.prefill or []), *([args.prices] if args.prices else [])]
+        check_output(args.events, option="--events", inputs=inputs, magic=PARQUET_MAGIC, kind="Parquet file")
     episodes = list(read_episodes(paths))
     if not episodes:
         raise ConfigError(f"no trace (*.mcap) found in {', '.join(args.traces)}")
@@ -223,7 +227,7 @@ def run(args: argparse.Namespace) -> int:
         frames = [r.events.with_columns(pl.lit(n).alias("strategy")).select("strategy", *r.events.columns)
                   for n, r in results.items() if r.events.height]
         events = pl.concat(frames) if frames else pl.DataFrame()
-        events.write_parquet(args.events)
+        atomic_write(args.events, events.write_parquet)
     totals = {n: r.totals for n, r in results.items()}
     models = [args.model or ep.info.planner_model for ep in episodes]
     per_episode, per_agent = _frames(results, models)

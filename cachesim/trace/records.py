@@ -9,15 +9,18 @@ offset and the record, never a traceback from deep inside a library.
 
 from __future__ import annotations
 
+import mmap
+import os
 import struct
 import threading
+import warnings
 import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
 import zstandard
 
-from cachesim.errors import TraceError
+from cachesim.errors import REQUIRE_CRC_ENV, TraceError, UncheckedTraceWarning
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -428,17 +431,33 @@ def _walk_chunk(c: _Cursor, w: _Walk) -> None:
         _definition_record(inner, w, int(rec))
 
 
-def _check_crcs(path: str, data: bytes) -> tuple[int, int] | None:
+def require_crc() -> bool:
+    """Whether a trace without checksums is refused (:data:`~cachesim.errors.REQUIRE_CRC_ENV`):
+    an MCAP file may legally leave its CRCs out (0), and then damage to it cannot be told from
+    data, so by default such a file is read with a warning."""
+    return os.environ.get(REQUIRE_CRC_ENV, "").strip().lower() in ("1", "true", "yes", "on")
+
+
+def _unchecked(path: str, what: str) -> None:
+    """A file whose ``what`` carries no CRC: refused under :func:`require_crc`, else warned about."""
+    message = (f"{what} {'have' if ' and ' in what else 'has'} no checksum (CRC 0): damage to it cannot be detected "
+               f"(rewrite the file with CRCs; {REQUIRE_CRC_ENV}=1 or `cachesim --require-crc` refuses such files)")
+    if require_crc():
+        raise TraceError(path, "file", message)
+    warnings.warn(UncheckedTraceWarning(f"{path}: {message}"), stacklevel=3)
+
+
+def _check_crcs(path: str, data: bytes | mmap.mmap) -> tuple[int, int] | None:
     """Verify the summary and data-section checksums of a complete file; returns where its
     data-end and footer records are, or None when the file does not end in a footer (it was
-    cut short)."""
+    cut short). A file without a data-section CRC is :func:`_unchecked`."""
     footer_at = len(data) - 8 - _FOOTER_LEN
     if footer_at < 8 or data[-8:] != MAGIC or data[footer_at] != OP_FOOTER:
         return None
     summary_start, _, summary_crc = struct.unpack_from("<QQI", data, footer_at + 9)
     if summary_start and not 8 <= summary_start <= footer_at:
         raise TraceError(path, "footer", f"summary offset {summary_start} is outside the file: the footer is corrupt")
-    if summary_crc and zlib.crc32(data[summary_start or footer_at:footer_at + 25]) != summary_crc:
+    if summary_crc and zlib.crc32(memoryview(data)[summary_start or footer_at:footer_at + 25]) != summary_crc:
         raise TraceError(path, "summary", "checksum mismatch: the summary section or footer is corrupt")
     data_end_at = (summary_start or footer_at) - 13
     if data_end_at < 8 or data[data_end_at] != OP_DATA_END or data[data_end_at + 1:data_end_at + 9] != b"\x04" + bytes(7):
@@ -446,6 +465,9 @@ def _check_crcs(path: str, data: bytes) -> tuple[int, int] | None:
     (data_crc,) = _U32.unpack_from(data, data_end_at + 9)
     if data_crc and zlib.crc32(memoryview(data)[:data_end_at]) != data_crc:
         raise TraceError(path, "data section", "checksum mismatch: the data section is corrupt")
+    missing = [what for what, crc in (("the data section", data_crc), ("the summary section", summary_crc)) if not crc]
+    if missing:
+        _unchecked(path, " and ".join(missing))
     return data_end_at, footer_at
 
 
@@ -498,6 +520,11 @@ def read_summary(path: str) -> Summary:
             summary_start, _, _ = struct.unpack_from("<QQI", tail, 9)
             if summary_start == 0 or summary_start > size - 8 - _FOOTER_LEN:
                 raise TraceError(path, "footer", "no summary section (was the file written by cachesim?)")
+            # The checksums of the summary and of the data section (which holds the metadata
+            # records read below), as a full read checks them: a flipped bit must not change what
+            # `info` and sweep planning report. Mapped, not read: crc32 streams the pages.
+            with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
+                _check_crcs(path, mapped)
             f.seek(summary_start)
             section = f.read(size - 8 - _FOOTER_LEN - summary_start)
             f.seek(8)
