@@ -22,6 +22,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from cachesim.seeds import check_seed
+
 STREAMS: tuple[str, ...] = ("delay", "policy", "durations", "strategy")
 S_DELAY, S_POLICY, S_DURATIONS, S_STRATEGY = range(4)
 N_STREAMS = len(STREAMS)
@@ -34,7 +36,7 @@ Draws = namedtuple("Draws", ["U", "Z", "cur", "need"])
 
 def stream_seed(seed: int, episode_id: str, stream: int) -> np.random.SeedSequence:
     """The seed of one stream of one episode."""
-    return np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(episode_id.encode())], spawn_key=(stream,))
+    return np.random.SeedSequence([check_seed(seed), zlib.crc32(episode_id.encode())], spawn_key=(stream,))
 
 
 def draw_buffers(seed: int, episode_id: str, n: int) -> tuple[np.ndarray, np.ndarray]:

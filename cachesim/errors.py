@@ -20,6 +20,11 @@ class TraceError(CachesimError):
         self.message = message
         super().__init__(f"{self.path}: {record}: {message}" if record else f"{self.path}: {message}")
 
+    def __reduce__(self) -> tuple[type, tuple[str, str, str]]:
+        # Rebuilt from its parts, so that an error raised in a sweep worker process reaches the
+        # main process as itself (the default pickling passes only the joined text).
+        return type(self), (self.path, self.record, self.message)
+
 
 class UnsupportedVersionError(TraceError):
     """The trace declares a format major version this cachesim cannot read."""
@@ -49,6 +54,9 @@ class CacheFileError(CachesimError):
             where.append(record)
         super().__init__(": ".join([*where, message]))
 
+    def __reduce__(self) -> tuple[type, tuple[str, int | None, str, str | None]]:
+        return type(self), (self.path, self.line, self.message, self.record)
+
 
 class LogError(CachesimError):
     """An agent log given to ``cachesim import-log`` cannot be understood.
@@ -69,6 +77,9 @@ class LogError(CachesimError):
         if field:
             where.append(f"field {field!r}")
         super().__init__(": ".join([*where, message]))
+
+    def __reduce__(self) -> tuple[type, tuple[str, int | None, str | None, str]]:
+        return type(self), (self.path, self.line, self.field, self.message)
 
 
 class UncheckedTraceWarning(UserWarning):

@@ -30,6 +30,7 @@ from cachesim.errors import ConfigError
 from cachesim.metrics import Metrics, accuracy_over_steps
 from cachesim.policies import policy_config
 from cachesim.pricing import PriceTable
+from cachesim.seeds import check_seed
 from cachesim.spec import config_json
 from cachesim.strategies import strategy_config
 from cachesim.trace import Episode, episodes_of, trace_paths, without_training
@@ -164,7 +165,7 @@ def plan_lane(strategy: Any = "agenticcache", policy: Any = None, delay: Any = "
         p_cfg = policy_config(policy if policy is not None else s_cfg.default_policy)
     elif policy is not None:
         raise ConfigError(f"strategy {s_cfg.name!r} takes no policy; got policy={policy!r}")
-    return Lane(s_cfg, p_cfg, warm if p_cfg is not None else None, d_cfg, e_cfg, int(seed), target_model)
+    return Lane(s_cfg, p_cfg, warm if p_cfg is not None else None, d_cfg, e_cfg, check_seed(seed), target_model)
 
 
 def lane_config(lane: Lane, prices: PriceTable, episodes: list[str]) -> dict[str, Any]:

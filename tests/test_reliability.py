@@ -129,3 +129,116 @@ def test_9_a_file_without_crcs_warns_and_strict_refuses(small: Path, tmp_path: P
     out, err = capsys.readouterr()
     assert json.loads(out)["episodes"] == 1
     assert err.startswith(f"cachesim: warning: {bare}: the data section and the summary section have no checksum")
+
+
+# -- 2. a sweep decodes the bytes it planned with --------------------------------------------
+
+def _sweep_doc(folder: Path) -> dict:
+    return {"sweep": {"name": "r"}, "corpus": [{"name": "c", "traces": [str(folder / "*.mcap")]}],
+            "strategy": [{"name": "sync"}]}
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_2_a_trace_replaced_after_planning_gives_no_rows(tmp_path: Path, workers: int) -> None:
+    from cachesim.sweep import ResultStore, plan_from_dict, run_sweep
+    from cachesim.synth.generator import generate
+
+    folder = tmp_path / "c"
+    generate("tdw-mat", "gpt-5", 2, 0, folder)
+    plan = plan_from_dict(_sweep_doc(folder))
+    first, second = sorted(folder.glob("*.mcap"))
+    first.write_bytes(second.read_bytes())          # `synth --out` or `make traces` during the sweep
+    with pytest.raises(TraceError, match=rf"{first.name}.*changed since the sweep was planned"):
+        run_sweep(plan, tmp_path / "out", workers=workers)
+    assert ResultStore(tmp_path / "out").done() == set()
+
+
+# -- 3. one sweep per folder, by an OS lock; rows counted once --------------------------------
+
+_HOLD = """
+import sys, time
+from cachesim.sweep.store import ResultStore
+s = ResultStore(sys.argv[1]); s.lock()
+open(sys.argv[1] + "/.lock", "w").close()   # the pid not yet written: the racy window of #13
+print("locked", flush=True)
+time.sleep(60)
+"""
+
+
+def test_3_a_held_lock_with_an_empty_file_is_not_taken_as_stale(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from cachesim.errors import ConfigError
+    from cachesim.sweep import ResultStore
+
+    holder = subprocess.Popen([sys.executable, "-c", _HOLD, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(ConfigError, match="in use by another sweep"):
+            ResultStore(tmp_path).lock()
+    finally:
+        holder.kill()
+        holder.wait()
+        holder.stdout.close()
+    s = ResultStore(tmp_path)       # the kernel dropped the dead holder's lock
+    s.lock()
+    s.unlock()
+
+
+def test_3_reading_counts_a_trial_episode_once(tmp_path: Path) -> None:
+    from cachesim.sweep import ResultStore, read_results
+
+    rows = pl.DataFrame({"trial_id": ["a", "a", "b"], "episode": [0, 1, 0], "x": [1.0, 2.0, 3.0]})
+    for _ in range(2):                  # two runs that both wrote the same trials
+        ResultStore(tmp_path).write(rows)
+    assert len(ResultStore(tmp_path).parts()) == 2
+    assert read_results(tmp_path).equals(rows)
+
+
+# -- 11. a sweep removes only its own temporary files -----------------------------------------
+
+def test_11_sweep_lock_keeps_a_users_tmp_files(tmp_path: Path) -> None:
+    from cachesim.sweep import ResultStore
+    from cachesim.sweep.store import TMP_PREFIX
+
+    mine = tmp_path / f"{TMP_PREFIX}notes.txt"
+    mine.write_text("mine")
+    torn = tmp_path / f"{TMP_PREFIX}part-00000001-abc.parquet"
+    torn.write_bytes(b"PAR1 torn")
+    s = ResultStore(tmp_path)
+    s.lock()
+    s.unlock()
+    assert mine.read_text() == "mine" and not torn.exists()
+
+
+# -- 7. one seed rule everywhere -------------------------------------------------------------
+
+@pytest.mark.parametrize("seed", [-1, 2 ** 32, "0", 1.7, True, None])
+def test_7_the_api_refuses_seeds_outside_the_rule(small: Path, seed: object) -> None:
+    from cachesim.errors import ConfigError
+    from cachesim.replay import replay
+    from cachesim.synth.generator import episode_seed
+
+    with pytest.raises(ConfigError, match=r"seed: expected an integer in \[0, 2\*\*32\)"):
+        replay(str(small), strategy="sync", seed=seed)
+    with pytest.raises(ConfigError, match=r"seed: expected an integer"):
+        episode_seed("tdw-mat", seed, 0)
+
+
+@pytest.mark.parametrize("command", [["replay", "X"], ["synth", "--benchmark", "tdw-mat", "--out", "O"],
+                                     ["record", "babyai", "--out", "O"]])
+@pytest.mark.parametrize("seed", ["-1", "4294967296", "1.5"])
+def test_7_every_command_refuses_seeds_outside_the_rule(command: list[str], seed: str,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([*command, "--seed", seed])
+    assert exc.value.code == 2
+    assert f"--seed: expected an integer in [0, 2**32); got {seed}" in capsys.readouterr().err.replace("'", "")
+
+
+def test_7_the_largest_seed_is_accepted_and_reported(small: Path) -> None:
+    from cachesim.replay import replay
+
+    r = replay(str(small), strategy="speculative", seed=2 ** 32 - 1, record_events=False)
+    assert r.config["seed"] == 2 ** 32 - 1

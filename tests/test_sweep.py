@@ -158,7 +158,7 @@ BAD = [
     (lambda d: d.update(delay={"name": "queue", "base": ["lognormal", "queue"], "slots": 2}),
      "delay.base = \"queue\": queue delay: base must not itself be a queue"),
     (lambda d: d.update(delay={"name": "queue", "base": "lognormal"}), "delay (base=lognormal): queue delay: give slots=K"),
-    (lambda d: d.update(sweep={"seeds": [0, -1]}), "sweep.seeds: expected integers in [0, 2**32); got -1"),
+    (lambda d: d.update(sweep={"seeds": [0, -1]}), "sweep.seeds: expected an integer in [0, 2**32); got -1"),
     (lambda d: d.update(sweep={"target_model": "gpt-9"}), "sweep.target_model: unknown model 'gpt-9'"),
     (lambda d: d["corpus"][0].update(traces="/nonexistent/*.mcap"), "corpus[0].traces: '/nonexistent/*.mcap' matches no file"),
     (lambda d: d["corpus"][0].pop("prefill") and d["strategy"][1].update(policy={"warm": True}),

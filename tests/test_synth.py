@@ -229,7 +229,7 @@ def test_smaller_models_waste_more_decisions(bench: str) -> None:
 def test_an_unknown_model_or_split_is_refused() -> None:
     with pytest.raises(ConfigError, match="unknown model 'gpt-9'"):
         simulate_episode(get_profile("tdw-mat"), "gpt-9", 0, 0)
-    with pytest.raises(ConfigError, match="must be >= 0"):
+    with pytest.raises(ConfigError, match=r"seed: expected an integer in \[0, 2\*\*32\); got -1"):
         simulate_episode(get_profile("tdw-mat"), "gpt-5", -1, 0)
 
 

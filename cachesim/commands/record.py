@@ -16,6 +16,7 @@ from dataclasses import replace
 from cachesim.commands import COMMANDS
 from cachesim.errors import ConfigError
 from cachesim.llm_models import MODELS
+from cachesim.seeds import seed_arg
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -33,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a BabyAI level id that minigrid registers (repeat for several); "
                         "default BabyAI-BossLevel-v0")
     b.add_argument("--episodes", type=int, default=10, help="episodes per level (default 10)")
-    b.add_argument("--seed", type=int, default=0, help="base seed; episode k uses (seed, k, level) (default 0)")
+    b.add_argument("--seed", type=seed_arg, default=0, help="base seed; episode k uses (seed, k, level) (default 0)")
     b.add_argument("--model", default="gpt-5", choices=sorted(MODELS),
                    help="planner model whose preset draws the simulated LLM calls (default gpt-5)")
     b.add_argument("--error-rate", default="0", metavar="RATE",

@@ -28,6 +28,7 @@ from cachesim.errors import ConfigError
 from cachesim.fileio import PARQUET_MAGIC, atomic_write, check_output
 from cachesim.metrics import AGGREGATE_KEYS
 from cachesim.pricing import PriceTable
+from cachesim.seeds import seed_arg
 from cachesim.trace import read_episodes, trace_paths, without_training
 
 SCHEMA_VERSION = 1
@@ -53,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--delay", default="recorded",
                    help="LLM delay model spec: recorded, constant[:seconds=S], lognormal, ttft+tpot, empirical, "
                         "queue:base=MODEL,slots=K|rpm=R (default: recorded)")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default: 0)")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of every random draw (default: 0)")
     p.add_argument("--set", dest="options", action="append", default=[], metavar="STRATEGY.KEY=VALUE",
                    help="a strategy option, e.g. agenticcache.updates=false or speculative.depth=2 (repeatable)")
     p.add_argument("--blocking", choices=BLOCKING_MODES, default=EngineConfig().blocking,

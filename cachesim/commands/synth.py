@@ -9,6 +9,7 @@ from pathlib import Path
 from cachesim.commands import COMMANDS
 from cachesim.errors import ConfigError
 from cachesim.llm_models import MODELS
+from cachesim.seeds import seed_arg
 from cachesim.synth import benchmark_names
 from cachesim.synth.bundle import PRESETS, build_bundle
 from cachesim.synth.generator import generate
@@ -32,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", default="gpt-5", metavar="NAME",
                    help=f"planner model preset ({', '.join(sorted(MODELS))}; default gpt-5)")
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes (default 20)")
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed (default 0)")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output directory")
     p.add_argument("--train-episodes", type=int, default=0, metavar="N",
                    help="training episodes for cache prefill, written to OUT/train (default 0)")
@@ -40,8 +41,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.seed < 0:
-        raise ConfigError(f"--seed must be >= 0; got {args.seed}")
     if args.preset is not None:
         cfg = dataclasses.replace(PRESETS[args.preset], seed=args.seed)
         paths = build_bundle(args.out, cfg, benchmarks=[args.benchmark] if args.benchmark else None)

@@ -50,6 +50,7 @@ from cachesim.envs import INSTALL_HINT, import_extra
 from cachesim.envs.babyai_vocab import AGENT, PLAN_TYPES
 from cachesim.errors import ConfigError
 from cachesim.llm_models import get_model
+from cachesim.seeds import check_seed
 from cachesim.trace.episode import EpisodeInfo, FieldSpec
 
 RECORDER = "cachesim.envs.babyai"
@@ -91,8 +92,7 @@ class BabyAIConfig:
     def __post_init__(self) -> None:
         if self.episodes < 0:
             raise ConfigError(f"episodes must be >= 0; got {self.episodes!r}")
-        if self.seed < 0:
-            raise ConfigError(f"seed must be >= 0; got {self.seed!r}")
+        check_seed(self.seed)
         if not (0.0 <= self.error_rate < 1.0):
             raise ConfigError(f"error_rate must be in [0, 1); got {self.error_rate!r}")
         if not (math.isfinite(self.seconds_per_step) and self.seconds_per_step > 0):

@@ -58,6 +58,7 @@ from cachesim.errors import CachesimError, ConfigError
 from cachesim.llm_models import get_model
 from cachesim.policies import POLICIES, WarmStart
 from cachesim.pricing import PriceTable
+from cachesim.seeds import check_seed
 from cachesim.spec import config_json, make_config
 from cachesim.strategies import STRATEGIES
 from cachesim.sweep.grid import axis, field_hints, is_tuple_hint, spec_value
@@ -87,6 +88,10 @@ class Corpus:
     fingerprint: str
     prefill_fingerprint: str | None
     n_bytes: int
+    digests: tuple[str, ...] = ()
+    """The sha256 of each trace file, in ``traces`` order (what ``fingerprint`` hashes): a
+    worker checks the bytes it decodes against them, so a file replaced after planning can never
+    give rows under the planned trial ids."""
 
 
 @dataclass(frozen=True)
@@ -238,9 +243,7 @@ class _Builder:
 
     @staticmethod
     def _seed(v: Any) -> int:
-        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2 ** 32:
-            raise ConfigError(f"sweep.seeds: expected integers in [0, 2**32); got {v!r}")
-        return v
+        return check_seed(v, "sweep.seeds")
 
     @staticmethod
     def _model(v: Any) -> str | None:
@@ -506,16 +509,18 @@ def _corpus(name: str, traces: list[str], prefill: list[str], key: str) -> Corpu
             summarize(p)
         except CachesimError as exc:
             raise ConfigError(f"{key}: {exc}") from None
-    fp, n = _fingerprint(traces)
+    fp, n, digests = _fingerprint(traces)
     pfp = _fingerprint(prefill)[0] if prefill else None
     return Corpus(name=name, traces=tuple(traces), prefill=tuple(prefill), fingerprint=fp, prefill_fingerprint=pfp,
-                  n_bytes=n)
+                  n_bytes=n, digests=digests)
 
 
-def _fingerprint(paths: list[str]) -> tuple[str, int]:
-    """sha256 over the files' own sha256 digests, in order, and their total size."""
+def _fingerprint(paths: list[str]) -> tuple[str, int, tuple[str, ...]]:
+    """sha256 over the files' own sha256 digests, in order; their total size; and each
+    file's digest (hex)."""
     outer = hashlib.sha256()
     total = 0
+    digests = []
     for p in paths:
         h = hashlib.sha256()
         with open(p, "rb") as f:
@@ -523,7 +528,8 @@ def _fingerprint(paths: list[str]) -> tuple[str, int]:
                 h.update(chunk)
                 total += len(chunk)
         outer.update(h.digest())
-    return outer.hexdigest(), total
+        digests.append(h.hexdigest())
+    return outer.hexdigest(), total, tuple(digests)
 
 
 # -- helpers -------------------------------------------------------------------------------------

@@ -154,7 +154,7 @@ def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bo
         c = plan.corpora[name]
         streaming = stream if stream is not None else c.n_bytes > CACHE_FILE_BYTES
         ref = CorpusRef(name=c.name, fingerprint=c.fingerprint, traces=c.traces, n_bytes=c.n_bytes,
-                        stream=streaming, batch=STREAM_BATCH)
+                        stream=streaming, batch=STREAM_BATCH, digests=c.digests)
         if chunk is not None:
             size = chunk
         elif streaming:

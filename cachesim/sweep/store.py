@@ -4,7 +4,8 @@ Each part holds the complete rows of one or more finished trials. It is written 
 temporary name and renamed into place (``os.replace``), so a part is either whole or absent: a
 run killed at any moment leaves a readable dataset missing only the trials it had not written.
 Which trials are done is read from the parts themselves (their ``trial_id`` column); there is
-no separate manifest to fall out of step. A lock file keeps two runs from writing one folder.
+no separate manifest to fall out of step. An OS lock on a lock file keeps two runs from writing
+one folder; reading counts a (trial, episode) row once even if two parts hold it.
 
 Every part of a folder has the same schema (the same columns, types and order; a knob that does
 not apply to a trial is null), so any Parquet reader reads the folder whole: pandas, polars,
@@ -17,6 +18,7 @@ atomically, so the folder is uniform after every write.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import uuid
 from collections.abc import Iterable, Mapping
@@ -41,7 +43,7 @@ class ResultStore:
     def __init__(self, root: str | os.PathLike[str]) -> None:
         self.root = Path(root)
         self._n: int | None = None
-        self._locked = False
+        self._lock_fd: int | None = None
         self._schema: dict[str, pl.DataType] | None = None
         self._reserved: dict[str, pl.DataType] = {}
 
@@ -117,38 +119,44 @@ class ResultStore:
         if not frames:
             return pl.DataFrame()
         out = pl.concat(frames, how="diagonal_relaxed")
+        # A row is a (trial, episode): should two parts hold the same one (a folder written
+        # before the lock was an OS lock, or copied together by hand), it counts once.
+        out = out.unique(subset=list(KEY_COLUMNS), keep="first", maintain_order=True)
         return out.select(column_order(out.columns)).sort(list(KEY_COLUMNS))
 
     # ---- one writer at a time -------------------------------------------------------------
 
     def lock(self) -> None:
-        """Take the folder for this process; a lock left by a dead process is taken over.
-        Also removes temporary files left by a killed run."""
+        """Take the folder for this process, with an OS lock (``flock``) on its lock file, held
+        until :meth:`unlock` or this process ends: the kernel releases it when the holder dies,
+        so there is no stale lock to judge and no window in which two runs both take it. The
+        file also names the holder's process id, for the message a second run gets. Then
+        removes the temporary part files a killed run left (only those: the store's own names)."""
         self.root.mkdir(parents=True, exist_ok=True)
         path = self.root / LOCK_NAME
-        for _ in range(2):
-            try:
-                fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                pid = _read_pid(path)
-                if pid is not None and _alive(pid):
-                    raise ConfigError(f"{self.root} is in use by another sweep (process {pid}); "
-                                      f"remove {path} if that process is gone") from None
-                path.unlink(missing_ok=True)
-                continue
-            with os.fdopen(fd, "w") as f:
-                f.write(str(os.getpid()))
-            self._locked = True
-            break
-        else:
-            raise ConfigError(f"cannot lock {self.root}")
-        for tmp in self.root.glob(f"{TMP_PREFIX}*"):
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise ConfigError(f"cannot lock {self.root}: {exc.strerror or exc}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            pid = _read_pid(path)
+            raise ConfigError(f"{self.root} is in use by another sweep"
+                              + (f" (process {pid})" if pid is not None else "")) from None
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        self._lock_fd = fd
+        for tmp in self.root.glob(f"{TMP_PREFIX}{PART_PREFIX}*{PART_SUFFIX}"):
             tmp.unlink(missing_ok=True)
 
     def unlock(self) -> None:
-        if self._locked:
-            (self.root / LOCK_NAME).unlink(missing_ok=True)
-            self._locked = False
+        """Release the lock (the lock file stays: removing it would let a third run lock a new
+        file while a second still waits on the old one)."""
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
 
 def column_order(names: Iterable[str]) -> list[str]:
@@ -191,15 +199,3 @@ def _read_pid(path: Path) -> int | None:
         return int(path.read_text().strip())
     except (OSError, ValueError):
         return None
-
-
-def _alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True

@@ -10,6 +10,7 @@ own generators (:func:`cachesim.replay.replay`), and ``episode`` is its position
 
 from __future__ import annotations
 
+import hashlib
 import os
 import pickle
 from collections import OrderedDict
@@ -21,13 +22,14 @@ import numpy as np
 import polars as pl
 
 from cachesim.engine import EngineConfig, LaneSet, replay_lanes
+from cachesim.errors import TraceError
 from cachesim.metrics import Metrics
 from cachesim.policies import WarmStart
 from cachesim.pricing import PriceTable
 from cachesim.replay import episode_data, plan_lane
-from cachesim.trace import Episode, read_episodes
+from cachesim.trace import Episode
 from cachesim.trace.reader import episodes_from_contents
-from cachesim.trace.records import read_contents
+from cachesim.trace.records import Contents, read_contents
 
 CACHE_FILE_BYTES = 64 << 20
 """Trace bytes a worker keeps decoded (decoded episodes take about 13 times their file size)."""
@@ -51,6 +53,8 @@ class CorpusRef:
     stream: bool
     batch: int = STREAM_BATCH
     payload: tuple[Any, ...] = ()
+    digests: tuple[str, ...] = ()
+    """Each trace file's sha256 when the sweep was planned (:attr:`cachesim.sweep.config.Corpus.digests`)."""
 
 
 @dataclass(frozen=True)
@@ -206,14 +210,32 @@ def _with_trial_columns(frame: pl.DataFrame, trials: tuple[TrialTask, ...], n_ep
 
 
 def _decode(ref: CorpusRef) -> Iterator[Episode]:
-    if not ref.payload:
-        yield from read_episodes(list(ref.traces), batch_messages=STREAM_MESSAGES)
-        return
-    import ray
+    """The corpus's episodes, from the very bytes the sweep planned with: each file's bytes are
+    checked against its planned digest before they are decoded (a trace replaced during a sweep
+    would otherwise give rows under the old trial ids, and a later run would count them done)."""
+    shipped = None
+    if ref.payload:
+        import ray
 
-    data = ray.get(ref.payload[0])
-    yield from episodes_from_contents(((p, read_contents(p, data[p])) for p in ref.traces),
+        shipped = ray.get(ref.payload[0])
+    yield from episodes_from_contents((_planned(ref, k, p, shipped) for k, p in enumerate(ref.traces)),
                                       batch_messages=STREAM_MESSAGES)
+
+
+def _planned(ref: CorpusRef, k: int, path: str, shipped: dict[str, bytes] | None) -> tuple[str, Contents]:
+    """The contents of trace ``k`` of ``ref``, after checking its bytes against the plan."""
+    if shipped is not None:
+        data = shipped[path]
+    else:
+        try:
+            with open(path, "rb") as f:
+                data = f.read()
+        except OSError as exc:
+            raise TraceError(path, "", f"cannot read: {exc.strerror or exc}") from None
+    if ref.digests and hashlib.sha256(data).hexdigest() != ref.digests[k]:
+        raise TraceError(path, "", f"changed since the sweep was planned (corpus {ref.name!r}): its rows would "
+                                   "not belong to the planned trial ids; run the sweep again to plan it anew")
+    return path, read_contents(path, data)
 
 
 def _batches(it: Iterator[Episode], n: int) -> Iterator[list[Episode]]:

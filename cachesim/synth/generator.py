@@ -46,6 +46,7 @@ import numpy as np
 
 from cachesim.errors import CachesimError, ConfigError
 from cachesim.llm_models import ModelPreset, get_model
+from cachesim.seeds import check_seed
 from cachesim.synth.base import BenchmarkProfile, EpisodeModel, PlanChoice
 from cachesim.trace.episode import OUTCOMES, US_PER_S, Agent, EpisodeInfo
 from cachesim.trace.writer import TraceWriter
@@ -143,8 +144,9 @@ def episode_id(benchmark: str, model: str, seed: int, index: int, split: str = "
 def episode_seed(benchmark: str, seed: int, index: int, split: str = "eval") -> np.random.SeedSequence:
     """The seed sequence of one episode; its two children drive the task and the LLM draws."""
     _check_split(split)
-    if seed < 0 or index < 0:
-        raise ConfigError(f"seed and episode index must be >= 0; got seed={seed!r}, index={index!r}")
+    check_seed(seed)
+    if isinstance(index, bool) or not isinstance(index, int) or index < 0:
+        raise ConfigError(f"episode index must be an integer >= 0; got index={index!r}")
     return np.random.SeedSequence([seed, SPLITS[split], index, zlib.crc32(benchmark.encode())])
 
 
