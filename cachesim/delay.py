@@ -53,6 +53,7 @@ from cachesim.errors import ConfigError
 from cachesim.llm_models import get_model
 from cachesim.registry import Registry
 from cachesim.spec import parse_spec, resolve_config
+from cachesim.trace.schema import MAX_LATENCY_S
 
 DELAYS: Registry[type] = Registry("delay model")
 """Delay model name -> its config dataclass."""
@@ -66,6 +67,25 @@ F_MODEL = 1
 tag and whether ``m`` is the trace's planner."""
 N_KF = F_MODEL + 8
 
+
+
+MAX_SCALE = 1000.0
+"""The largest ``scale`` of the recorded delay. With the per-call bounds below and the trace
+format's (:data:`~cachesim.trace.schema.MAX_LATENCY_S`), a call's latency stays far from the
+range of the replay's 64-bit microsecond clock."""
+MAX_SIGMA = 4.0
+"""The largest lognormal ``sigma`` (e**(4 x 6) is already 10**10 times the median)."""
+MAX_TPOT_S = 60.0
+"""The largest time per output token of ``ttft+tpot``."""
+
+
+def _bounded(what: str, value: float | None, top: float, *, positive: bool = False) -> None:
+    """Refuse a parameter that is not finite, negative (or zero, when ``positive``), or above ``top``."""
+    if value is None:
+        return
+    ok = (value > 0 if positive else value >= 0) and math.isfinite(value) and value <= top
+    if not ok:
+        raise ConfigError(f"{what} must be finite, {'> 0' if positive else '>= 0'} and at most {top:g}; got {value!r}")
 
 
 def _to_us(seconds: float) -> int:
@@ -93,8 +113,7 @@ class RecordedDelay(_Builtin):
     scale: float = 1.0
 
     def __post_init__(self) -> None:
-        if not (self.scale >= 0 and math.isfinite(self.scale)):
-            raise ConfigError(f"recorded delay: scale must be finite and >= 0; got {self.scale!r}")
+        _bounded("recorded delay: scale", self.scale, MAX_SCALE)
 
     def params(self, data: EpisodeData, model: str) -> tuple[float, float, float]:
         return model_ratio(model, data.planner_model, "latency", data.family), 0.0, 0.0
@@ -110,8 +129,7 @@ class ConstantDelay(_Builtin):
     seconds: float | None = None
 
     def __post_init__(self) -> None:
-        if self.seconds is not None and not (self.seconds >= 0 and math.isfinite(self.seconds)):
-            raise ConfigError(f"constant delay: seconds must be finite and >= 0; got {self.seconds!r}")
+        _bounded("constant delay: seconds", self.seconds, MAX_LATENCY_S)
 
     def params(self, data: EpisodeData, model: str) -> tuple[float, float, float]:
         s = self.seconds if self.seconds is not None else get_model(model).latency[data.family].median
@@ -130,10 +148,8 @@ class LognormalDelay(_Builtin):
     sigma: float | None = None
 
     def __post_init__(self) -> None:
-        if self.median_s is not None and not self.median_s > 0:
-            raise ConfigError(f"lognormal delay: median_s must be > 0; got {self.median_s!r}")
-        if self.sigma is not None and not self.sigma >= 0:
-            raise ConfigError(f"lognormal delay: sigma must be >= 0; got {self.sigma!r}")
+        _bounded("lognormal delay: median_s", self.median_s, MAX_LATENCY_S, positive=True)
+        _bounded("lognormal delay: sigma", self.sigma, MAX_SIGMA)
 
     def params(self, data: EpisodeData, model: str) -> tuple[float, float, float]:
         ln = get_model(model).latency[data.family]
@@ -154,10 +170,8 @@ class TtftTpotDelay(_Builtin):
     tpot_s: float | None = None
 
     def __post_init__(self) -> None:
-        for k in ("ttft_s", "tpot_s"):
-            v = getattr(self, k)
-            if v is not None and not (v >= 0 and math.isfinite(v)):
-                raise ConfigError(f"ttft+tpot delay: {k} must be finite and >= 0; got {v!r}")
+        _bounded("ttft+tpot delay: ttft_s", self.ttft_s, MAX_LATENCY_S)
+        _bounded("ttft+tpot delay: tpot_s", self.tpot_s, MAX_TPOT_S)
 
     def params(self, data: EpisodeData, model: str) -> tuple[float, float, float]:
         preset = get_model(model)

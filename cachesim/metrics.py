@@ -37,6 +37,7 @@ import polars as pl
 from cachesim.engine.layout import END_NAMES, EXTRA_COUNTERS, K_WAIT, KIND_NAMES, C, S
 from cachesim.engine.run import JobResult
 from cachesim.episode_data import US
+from cachesim.errors import ConfigError
 from cachesim.pricing import PriceTable
 
 UNDO = "(undo)"
@@ -57,6 +58,17 @@ def _div(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def _check_counters(c: np.ndarray, ep_of: np.ndarray, results: Sequence[JobResult]) -> None:
+    """Every counter is a count, a number of tokens or of microseconds, so a negative one means
+    64-bit arithmetic wrapped (inputs beyond the format's bounds or a delay model's): refuse it
+    rather than report a wrong number."""
+    if c.size and (c < 0).any():
+        row, col = map(int, np.argwhere(c < 0)[0])
+        episode = results[int(ep_of[row])].data.info.episode_id
+        raise ConfigError(f"episode {episode!r}: the replay's {C(col).name.lower()} counter overflowed "
+                          f"({int(c[row, col])}); the trace or the delay model's parameters are out of range")
+
+
 class Metrics:
     """The metrics of one configuration over a list of episodes (one :class:`JobResult` each,
     in episode order): ``agent`` columns (one row per episode and agent), ``episode`` columns,
@@ -68,6 +80,7 @@ class Metrics:
         c = np.concatenate([r.c for r in self.results]) if self.results else np.zeros((0, len(C)), dtype=np.int64)
         ep_of = np.repeat(np.arange(len(self.results)), n_ag)
         self.ep_of = ep_of
+        _check_counters(c, ep_of, self.results)
         rate: dict[str, tuple[float, float]] = {}
         per_m: dict[tuple[str, str], tuple[float, float, float, float]] = {}
         rates = np.zeros((len(self.results), 4), dtype=np.float64)

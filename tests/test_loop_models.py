@@ -4,6 +4,7 @@ hand-made episode; and which loop a trace names."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import replace
 from pathlib import Path
 
@@ -102,9 +103,10 @@ def test_bundled_traces_name_their_loop_model() -> None:
 def _oracle_episode(path: Path, budget: int = 10):
     """Agent a: a burst of two oracle-planned actions at steps 0-2; agent b: a wait (no call,
     unproductive) at steps 0-2, then one oracle-planned action. Each oracle call takes 2 s, each
-    robot call 3 s (sps 1 s)."""
+    robot call 3 s (sps 1 s). A ``budget`` below the recorded 3 steps is set on the episode read
+    (a trace file cannot hold plans past its budget)."""
     info = EpisodeInfo(benchmark="behavior-1k", episode_id=path.stem, planner_model="gpt-5",
-                       agents=(Agent("a", "arm"), Agent("b", "dog")), step_budget=budget, seconds_per_step=1.0,
+                       agents=(Agent("a", "arm"), Agent("b", "dog")), step_budget=max(budget, 3), seconds_per_step=1.0,
                        plan_types=("grab", "put", "wait"), metadata_fields=(FieldSpec("held", "int", 1),),
                        success=True, subgoals_done=2, subgoals_total=2)
     with TraceWriter(path, info) as w:
@@ -123,7 +125,8 @@ def _oracle_episode(path: Path, budget: int = 10):
         w.llm_call("b", step=2, latency_s=3.0, input_tokens=100, output_tokens=1, model="gpt-5", plan="put y",
                    decision=1)
         w.finish(success=True, subgoals_done=2, end_step=3)
-    return read_episode(path)
+    ep = read_episode(path)
+    return dataclasses.replace(ep, info=dataclasses.replace(ep.info, step_budget=budget))
 
 
 def test_the_oracle_hands_out_chains_that_run_without_a_call(tmp_path: Path) -> None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import struct
 import warnings
 from pathlib import Path
@@ -242,3 +243,112 @@ def test_7_the_largest_seed_is_accepted_and_reported(small: Path) -> None:
 
     r = replay(str(small), strategy="speculative", seed=2 ** 32 - 1, record_events=False)
     assert r.config["seed"] == 2 ** 32 - 1
+
+
+# -- 4 and 5. one rule set: what validate rejects, no read accepts ----------------------------
+
+def _rec(**over: object) -> dict:
+    from tracefactory import make_info
+
+    return make_info().to_json() | over
+
+
+def _agents(*ids: str) -> list[dict]:
+    return [{"id": a, "role": "agent"} for a in ids]
+
+
+_D = ("/decisions/alice",)
+BAD_FILES = {
+    # 4: duplicated or dropped messages (as chunk surgery with valid CRCs gives), against the totals
+    "duplicated": (None, [("/decisions/alice", "d0"), ("/decisions/alice", "d0")], "indices must run"),
+    "dropped": (_rec(totals={"decisions": 2, "llm_calls": 0, "events": 0}), [("/decisions/alice", "d0")],
+                "totals.decisions is 2 but the file holds 1"),
+    "negative tokens": (None, [("/decisions/alice", "d0"), ("/llm_calls/alice", {"input_tokens": -5})],
+                        "input_tokens: -5 is less than the minimum of 0"),
+    "negative budget": (_rec(step_budget=-100), [], "step_budget: -100 is less than the minimum of 1"),
+    "agent differs from channel": (None, [("/decisions/alice", {"agent": "bob"})], "does not match the channel's agent"),
+    "agent id with a slash": (_rec(agents=_agents("a/b")), [("/decisions/a/b", {"agent": "a/b"})], "does not match"),
+    "channel of an unknown agent": (None, [("/decisions/carol", {"agent": "carol"})], "not in the episode's agents"),
+    "missing metadata field": (None, [("/decisions/alice", {"metadata": {"held": 1}})], "lacks declared fields"),
+    "null metadata": (None, [("/decisions/alice", {"metadata": None})], "metadata"),
+    "missing record": ("none", [], "not a cachesim episode trace"),
+    "calls going back": (None, [("/decisions/alice", "d0"), ("/llm_calls/alice", {"step": 5}),
+                                ("/llm_calls/alice", {"step": 2})], "steps must not decrease"),
+    "duplicate metadata fields": (_rec(metadata_fields=[{"name": "held", "type": "int"}, {"name": "held", "type": "int"}]),
+                                  [], "metadata field names are not unique"),
+    # 5: bounds, so that no arithmetic wraps and no rate exceeds 1
+    "sub-goals past the total": (None, [("/decisions/alice", {"subgoals_completed": 1000})],
+                                 "subgoals_completed 1000 > the episode's subgoals_total 4"),
+    "tokens past int64 sums": (None, [("/decisions/alice", "d0"), ("/llm_calls/alice", {"input_tokens": 2 ** 62})],
+                               "input_tokens: 4611686018427387904 is greater than the maximum of 1e+09"),
+    "latency of 1e12 s": (None, [("/decisions/alice", "d0"), ("/llm_calls/alice", {"latency_s": 1e12})],
+                          "latency_s: 1000000000000.0 is greater than the maximum of 86400"),
+    "seconds per step": (_rec(seconds_per_step=1e9), [], "seconds_per_step: 1000000000.0 is greater than the maximum"),
+}
+
+
+def _crafted(tmp_path: Path, name: str) -> Path:
+    from tracefactory import decision, llm_call, make_info, write_raw
+
+    record, messages, _ = BAD_FILES[name]
+    msgs = []
+    for topic, over in messages:
+        base = decision if topic.startswith("/decisions/") else llm_call
+        msgs.append((topic, base(**({} if over == "d0" else over))))
+    rec = None if record == "none" else (record or make_info().to_json())
+    return write_raw(tmp_path / "bad.mcap", rec, msgs)
+
+
+@pytest.mark.parametrize("name", list(BAD_FILES))
+def test_4_5_every_read_refuses_what_validate_rejects(name: str, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    from cachesim.trace import read_episode
+    from cachesim.trace.validate import validate_file
+
+    path = _crafted(tmp_path, name)
+    expected = BAD_FILES[name][2]
+    problems = validate_file(str(path))
+    assert any(expected in p.message for p in problems), problems
+    with pytest.raises(TraceError, match=re.escape(expected)) as exc:
+        read_episode(path)
+    assert exc.value.path == str(path)
+    for command in (["replay", str(path), "--strategy", "sync"], ["locality", str(path)]):
+        assert main(command) == 2
+        assert expected in capsys.readouterr().err
+
+
+def test_4_validate_and_the_reader_agree_on_a_good_file(small: Path) -> None:
+    from cachesim.trace import read_episode
+    from cachesim.trace.validate import validate_file
+
+    assert validate_file(str(small)) == []
+    assert read_episode(small).decisions.height == 5
+
+
+@pytest.mark.parametrize(("delay", "message"), [
+    ("constant:seconds=1e12", "constant delay: seconds must be finite, >= 0 and at most 86400"),
+    ("recorded:scale=1e300", "recorded delay: scale must be finite, >= 0 and at most 1000"),
+    ("lognormal:sigma=50", "lognormal delay: sigma must be finite, >= 0 and at most 4"),
+    ("ttft+tpot:tpot_s=1e9", "ttft+tpot delay: tpot_s must be finite, >= 0 and at most 60"),
+])
+def test_5_delay_parameters_are_bounded(small: Path, delay: str, message: str,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["replay", str(small), "--strategy", "sync", "--delay", delay]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_5_a_wrapped_counter_is_refused_not_reported() -> None:
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from cachesim.engine.layout import C
+    from cachesim.errors import ConfigError
+    from cachesim.metrics import _check_counters
+
+    c = np.zeros((2, len(C)), dtype=np.int64)
+    _check_counters(c, np.array([0, 0]), [])
+    c[1, C.WAIT_US] = -(2 ** 63)
+    result = SimpleNamespace(data=SimpleNamespace(info=SimpleNamespace(episode_id="e7")))
+    with pytest.raises(ConfigError, match="episode 'e7': the replay's wait_us counter overflowed"):
+        _check_counters(c, np.array([0, 0]), [result])

@@ -225,7 +225,7 @@ def test_reader_names_the_record_with_a_bad_message(tmp_path):
 @pytest.mark.parametrize(("messages", "expected"), [
     ([("/decisions/alice", decision()), ("/decisions/alice", decision(index=1, step=10, plan_type="fly"))],
      r"/decisions/alice #1: plan type 'fly' is not in the episode's plan_types"),
-    ([("/llm_calls/bob", llm_call(agent="bob")), ("/llm_calls/bob", llm_call(agent="carol"))],
+    ([("/llm_calls/bob", llm_call(agent="bob", decision=None)), ("/llm_calls/bob", llm_call(agent="carol", decision=None))],
      r"/llm_calls/bob #1: agent 'carol' is not in the episode's agents"),
     ([("/decisions/bob", decision(agent="bob", outcome="done"))],
      r"/decisions/bob #0: outcome 'done' is not one of"),
@@ -240,7 +240,7 @@ def test_reader_names_a_message_outside_the_episode_vocabulary(tmp_path, message
 
 def test_reader_refuses_repeated_names_in_the_episode_record(tmp_path):
     rec = make_info().to_json() | {"plan_types": ["explore", "grasp", "explore"]}
-    with pytest.raises(TraceError, match=r"plan_types are not unique: \['explore', 'grasp', 'explore'\]"):
+    with pytest.raises(TraceError, match=r"plan_types: \['explore', 'grasp', 'explore'\] has non-unique elements"):
         read_episode(write_raw(tmp_path / "dup.mcap", rec, []))
 
 
@@ -249,13 +249,14 @@ def test_reader_sorts_messages_written_out_of_order(tmp_path):
     msgs = [("/decisions/bob", decision(agent="bob", index=1, step=12, end_step=15)),
             ("/decisions/alice", decision(index=0, step=0, end_step=4)),
             ("/decisions/bob", decision(agent="bob", index=0, step=2, end_step=12)),
-            ("/llm_calls/alice", llm_call(step=9)), ("/llm_calls/alice", llm_call(step=1)),
+            ("/llm_calls/bob", llm_call(agent="bob", step=3)), ("/llm_calls/alice", llm_call(step=1)),
+            ("/llm_calls/alice", llm_call(step=9)),
             ("/events", {"step": 7, "kind": "b", "agent": None, "plan_type": None, "detail": None}),
             ("/events", {"step": 5, "kind": "a", "agent": "bob", "plan_type": "grasp", "detail": None})]
     ep = read_episode(write_raw(tmp_path / "shuffled.mcap", make_info().to_json(), msgs))
     assert ep.decisions.select("agent", "index", "step").rows() == [("alice", 0, 0), ("bob", 0, 2), ("bob", 1, 12)]
     assert ep.decisions["agent_idx"].to_list() == [0, 1, 1]
-    assert ep.llm_calls["step"].to_list() == [1, 9]
+    assert ep.llm_calls.select("agent", "step").rows() == [("alice", 1), ("alice", 9), ("bob", 3)]
     assert ep.events.select("kind", "agent_idx").rows() == [("a", 1), ("b", None)]
 
 

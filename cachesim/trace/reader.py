@@ -21,10 +21,10 @@ import numpy as np
 import polars as pl
 
 from cachesim.errors import ConfigError, TraceError, UnsupportedVersionError
+from cachesim.trace import rules
 from cachesim.trace import schema as S
 from cachesim.trace.episode import (
     META_PREFIX,
-    OUTCOMES,
     Episode,
     EpisodeInfo,
 )
@@ -33,23 +33,24 @@ from cachesim.trace.records import Contents, read_contents
 TRACE_SUFFIX = ".mcap"
 
 _PARSE_THREADS = 2
-_OUTCOME_ENUM = pl.Enum(OUTCOMES)
-_PURPOSE_ENUM = pl.Enum(S.CALL_PURPOSES)
 
 
 def decode_episode_record(path: str, metadata: dict[str, dict[str, str]]) -> dict[str, Any]:
-    """The episode record as a dict, after the version check; raises TraceError."""
+    """The episode record as a dict, after the version check and every rule of the record
+    (:func:`cachesim.trace.rules.record_problems`); raises TraceError."""
+    where = f"metadata {S.EPISODE_METADATA!r}"
     rec = metadata.get(S.EPISODE_METADATA)
     if rec is None:
-        raise TraceError(path, f"metadata {S.EPISODE_METADATA!r}", "missing: this is not a cachesim episode trace")
+        raise TraceError(path, where, "missing: this is not a cachesim episode trace")
     version = rec.get("format_version", "")
     check_version(path, version)
     try:
-        record = json.loads(rec["episode"])
+        record = rules.loads_unique(rec["episode"])
     except (KeyError, ValueError) as exc:
-        raise TraceError(path, f"metadata {S.EPISODE_METADATA!r}", f"episode record is not valid JSON ({exc})") from None
-    if not isinstance(record, dict):
-        raise TraceError(path, f"metadata {S.EPISODE_METADATA!r}", "episode record must be a JSON object")
+        raise TraceError(path, where, f"episode record is not valid JSON ({exc})") from None
+    problems = rules.record_problems(record, version)
+    if problems:
+        raise TraceError(path, where, problems[0])
     return record
 
 
@@ -68,14 +69,11 @@ def check_version(path: str, version: str) -> None:
 
 
 def episode_info(path: str, record: dict[str, Any]) -> EpisodeInfo:
+    """The typed episode record of a record :func:`decode_episode_record` has checked."""
     try:
-        info = EpisodeInfo.from_json(record)
+        return EpisodeInfo.from_json(record)
     except (KeyError, TypeError, ValueError) as exc:
         raise TraceError(path, f"metadata {S.EPISODE_METADATA!r}", f"episode record is malformed ({exc!r})") from None
-    for what, names in (("agent ids", info.agent_ids), ("plan_types", info.plan_types)):
-        if len(set(names)) != len(names):
-            raise TraceError(path, f"metadata {S.EPISODE_METADATA!r}", f"{what} are not unique: {list(names)}")
-    return info
 
 
 def _decision_schema(info: EpisodeInfo) -> dict[str, pl.DataType]:
@@ -94,11 +92,6 @@ _LLM_SCHEMA: dict[str, pl.DataType] = {
 }
 _EVENT_SCHEMA: dict[str, pl.DataType] = {
     "step": pl.Int64, "kind": pl.String, "agent": pl.String, "plan_type": pl.String, "detail": pl.String,
-}
-_REQUIRED = {
-    "decision": ("agent", "index", "step", "plan", "plan_type", "end_step", "outcome", "subgoals_completed"),
-    "llm_call": ("agent", "step", "latency_s", "input_tokens", "output_tokens", "model", "plan"),
-    "event": ("step", "kind"),
 }
 _TOPICS = {"decision": S.DECISION_TOPIC, "llm_call": S.LLM_CALL_TOPIC}
 _ORDER = {
@@ -125,6 +118,7 @@ class _Source:
     path: str
     contents: Contents
     info: EpisodeInfo
+    record: dict[str, Any]
 
     @cached_property
     def channel_ids(self) -> dict[str, int]:
@@ -132,10 +126,23 @@ class _Source:
         return self.contents.topic_channels()
 
     def topics(self, kind: str) -> list[str]:
+        return [t for _, t in self.ranked_topics(kind)]
+
+    def ranked_topics(self, kind: str) -> list[tuple[int, str]]:
+        """The file's topics of one kind with the index of their agent in the record (0 for
+        ``/events``), in agent order."""
         have = self.channel_ids
         if kind == "event":
-            return [S.EVENT_TOPIC] if S.EVENT_TOPIC in have else []
-        return [t for a in self.info.agent_ids if (t := _TOPICS[kind].format(agent=a)) in have]
+            return [(0, S.EVENT_TOPIC)] if S.EVENT_TOPIC in have else []
+        return [(r, t) for r, a in enumerate(self.info.agent_ids) if (t := _TOPICS[kind].format(agent=a)) in have]
+
+    def check_channels(self) -> None:
+        """Every channel is a v1 topic of a known agent with the right encoding and schema
+        (:func:`cachesim.trace.rules.channel_problem`): a message is never left unread."""
+        for ch in sorted(self.contents.channels.values(), key=lambda ch: ch.id):
+            problem = rules.channel_problem(self.info.agent_ids, ch, self.contents.schemas.get(ch.schema_id))
+            if problem is not None:
+                raise TraceError(self.path, f"channel {ch.topic}", problem)
 
     def messages(self, kind: str) -> list[tuple[str, int, bytes]]:
         """``(topic, sequence number, payload)`` of the messages of one kind, in decode order."""
@@ -172,7 +179,7 @@ def _ndjson(group: list[_Source]) -> tuple[bytes, np.ndarray]:
             ids = src.channel_ids
             rank = np.full(max(c.channels) + 1, -1, dtype=np.int64)
             for k, kind in enumerate(_KINDS):
-                for r, topic in enumerate(src.topics(kind)):
+                for r, topic in src.ranked_topics(kind):
                     rank[ids[topic]] = (k * files + f) * ranks + r
             keys.append(rank[c.message_channel])
             starts.append(c.message_start + base)
@@ -217,20 +224,16 @@ def _decode_group(group: list[_Source], key: np.ndarray, df: pl.DataFrame | None
             for src in group:
                 _raise_first_bad(src, kind)
         raise TraceError(group[0].path, "messages", f"could not decode {len(key)} messages")
-    try:
-        typed = [_ids(df.get_column("agent"), info.agent_ids, "agent_idx"),
-                 _ids(df.get_column("plan_type"), info.plan_types, "plan_type_id")]
-    except pl.exceptions.InvalidOperationError:
-        typed = None
     sizes_at = np.cumsum([0, *sizes]).tolist()
-    if typed is not None:
-        meta = df.get_column("metadata").struct.unnest()
-        df = pl.DataFrame([*df.get_columns(), *typed,
-                           *[meta.get_column(f.name).alias(META_PREFIX + f.name) for f in info.metadata_fields]])
-    if typed is None or not all(_passes(df.slice(sizes_at[k], sizes[k]), kind)
-                                for k, kind in enumerate(_KINDS) if sizes[k]):
-        _raise_check(group, df, counts, sizes)
+    df = with_ids(df, info)
     files = (key // ranks) % len(group)
+    frames = {kind: df.slice(sizes_at[k], sizes[k]).with_columns(
+        pl.Series("_file", files[sizes_at[k]:sizes_at[k + 1]].astype(np.uint32)),
+        pl.Series("_rank", (key[sizes_at[k]:sizes_at[k + 1]] % ranks).astype(np.int16)))
+        for k, kind in enumerate(_KINDS)}
+    found = rules.message_problems(info, frames, [src.record for src in group], first_only=True)
+    if found:
+        _raise_found(group, found[0], counts)
     out: dict[str, list[pl.DataFrame]] = {}
     for k, kind in enumerate(_KINDS):
         part = df.slice(sizes_at[k], sizes[k])
@@ -241,78 +244,56 @@ def _decode_group(group: list[_Source], key: np.ndarray, df: pl.DataFrame | None
         if _DEFAULTS[kind]:
             part = part.with_columns(_DEFAULTS[kind])
         part = pl.DataFrame([part.get_column(c) for c in names])
-        frames = []
+        per_file_frames = []
         start = 0
         for n in counts[kind]:
-            frames.append(part.slice(start, n))
+            per_file_frames.append(part.slice(start, n))
             start += n
-        out[kind] = frames
+        out[kind] = per_file_frames
     return out
 
 
-def _passes(part: pl.DataFrame, kind: str) -> bool:
-    """The cheap form of :func:`_checks` on the rows of one kind: null counts and a set test."""
-    nulls = {s.name: s.null_count() for s in part.get_columns()}
-    if any(nulls[c] for c in _REQUIRED[kind]):
-        return False
-    if nulls["agent_idx"] != nulls["agent"] or nulls["plan_type_id"] != nulls["plan_type"]:
-        return False
-    if kind == "decision":
-        try:
-            part.get_column("outcome").cast(_OUTCOME_ENUM)
-        except pl.exceptions.InvalidOperationError:
-            return False
-    if kind == "llm_call" and nulls["purpose"] < part.height:
-        try:
-            part.get_column("purpose").cast(_PURPOSE_ENUM)
-        except pl.exceptions.InvalidOperationError:
-            return False
-    return True
+def with_ids(df: pl.DataFrame, info: EpisodeInfo) -> pl.DataFrame:
+    """The parsed messages with ``agent_idx`` and ``plan_type_id`` (positions in the record's
+    agents and plan types; null when unknown, which the rules refuse) and one ``meta.<field>``
+    column per declared metadata field."""
+    try:
+        typed = [_ids(df.get_column("agent"), info.agent_ids, "agent_idx"),
+                 _ids(df.get_column("plan_type"), info.plan_types, "plan_type_id")]
+    except pl.exceptions.InvalidOperationError:   # a name outside the record: find it, row by row
+        typed = [df.get_column(c).replace_strict({v: i for i, v in enumerate(names)}, default=None,
+                                                  return_dtype=pl.Int16).alias(alias)
+                 for c, names, alias in (("agent", info.agent_ids, "agent_idx"),
+                                         ("plan_type", info.plan_types, "plan_type_id"))]
+    meta = df.get_column("metadata").struct.unnest()
+    return pl.DataFrame([*df.get_columns(), *typed,
+                         *[meta.get_column(f.name).alias(META_PREFIX + f.name) for f in info.metadata_fields]])
 
 
-def _checks() -> list[tuple[pl.Expr, str]]:
-    """Row checks over the union frame, each with what it means when it fails."""
-    out: list[tuple[pl.Expr, str]] = []
-    for k, kind in enumerate(_KINDS):
-        is_kind = pl.col("_kind") == k
-        out += [(is_kind & pl.col(c).is_null(), f"required field {c!r} is missing or null") for c in _REQUIRED[kind]]
-        out.append((is_kind & pl.col("agent_idx").is_null() & pl.col("agent").is_not_null(),
-                    "agent {agent!r} is not in the episode's agents"))
-        out.append((is_kind & pl.col("plan_type_id").is_null() & pl.col("plan_type").is_not_null(),
-                    "plan type {plan_type!r} is not in the episode's plan_types"))
-    out.append(((pl.col("_kind") == 0) & pl.col("outcome").is_in(list(OUTCOMES)).not_(),
-                f"outcome {{outcome!r}} is not one of {OUTCOMES}"))
-    out.append(((pl.col("_kind") == 1) & pl.col("purpose").is_not_null() & pl.col("purpose").is_in(list(S.CALL_PURPOSES)).not_(),
-                f"purpose {{purpose!r}} is not one of {S.CALL_PURPOSES}"))
+def message_frames(info: EpisodeInfo, messages: dict[str, list[tuple[int, bytes]]]) -> dict[str, pl.DataFrame]:
+    """The frames :func:`cachesim.trace.rules.message_problems` checks, for one file's messages
+    given as ``(agent index of the channel, JSON payload)`` per kind, in channel order; raises
+    ValueError when the payloads do not parse into the reader's typed columns."""
+    schema = _union_schema(info)
+    out = {}
+    for kind in _KINDS:
+        items = messages.get(kind, [])
+        df = _parse(b"\n".join(blob for _, blob in items), len(items), schema)
+        if df is None:
+            raise ValueError(f"the {kind} messages do not decode into typed columns")
+        out[kind] = with_ids(df, info).with_columns(pl.Series("_file", [0] * len(items), dtype=pl.UInt32),
+                                                    pl.Series("_rank", [r for r, _ in items], dtype=pl.Int16))
     return out
 
 
-def _raise_check(group: list[_Source], df: pl.DataFrame, counts: dict[str, list[int]], sizes: list[int]) -> None:
-    """Name the first message that fails a row check, and what is wrong with it."""
-    info = group[0].info
-    agents = {a: i for i, a in enumerate(info.agent_ids)}
-    types = {t: i for i, t in enumerate(info.plan_types)}
-    kinds = np.repeat(np.arange(len(_KINDS), dtype=np.uint8), sizes)
-    files = np.concatenate([np.repeat(np.arange(len(group), dtype=np.uint32), counts[k]) for k in _KINDS])
-    df = df.select(
-        *[c for c in _union_schema(info)], pl.Series("_kind", kinds), pl.Series("_file", files),
-        pl.col("agent").replace_strict(agents, default=None, return_dtype=pl.Int16).alias("agent_idx"),
-        pl.col("plan_type").replace_strict(types, default=None, return_dtype=pl.Int16).alias("plan_type_id"),
-    )
-    checks = _checks()
-    flag = pl.any_horizontal([c for c, _ in checks])
-    row = int(df.select(flag.arg_max().alias("row"))["row"][0])
-    rec = df.slice(row, 1)
-    kind = _KINDS[int(rec["_kind"][0])]
-    file_idx = int(rec["_file"][0])
-    within = row - sum(sizes[:_KINDS.index(kind)]) - sum(counts[kind][:file_idx])
-    src = group[file_idx]
-    topic, seq, _ = src.messages(kind)[within]
-    values = rec.row(0, named=True)
-    for expr, message in checks:
-        if rec.select(expr).item():
-            raise TraceError(src.path, f"{topic} #{seq}", message.format(**values))
-    raise TraceError(src.path, f"{topic} #{seq}", "message fails a check")
+def _raise_found(group: list[_Source], found: rules.Found, counts: dict[str, list[int]]) -> None:
+    """Raise the broken rule as a TraceError naming the file and the message (``topic #seq``)."""
+    src = group[found.file]
+    if found.row is None:
+        raise TraceError(src.path, f"metadata {S.EPISODE_METADATA!r}", found.message)
+    within = found.row - sum(counts[found.kind][:found.file])
+    topic, seq, _ = src.messages(found.kind)[within]
+    raise TraceError(src.path, f"{topic} #{seq}", found.message)
 
 
 def _is_sorted(files: np.ndarray, df: pl.DataFrame, keys: list[str]) -> bool:
@@ -371,7 +352,10 @@ class _Run:
 
 
 def _source(path: str, contents: Contents) -> _Source:
-    return _Source(path, contents, episode_info(path, decode_episode_record(path, contents.metadata)))
+    record = decode_episode_record(path, contents.metadata)
+    src = _Source(path, contents, episode_info(path, record), record)
+    src.check_channels()
+    return src
 
 
 def episode_from_contents(path: str, contents: Contents) -> Episode:

@@ -37,6 +37,28 @@ COMBO on TDW-COOK and TDW-GAME, COHERENT on BEHAVIOR-1K; ``docs/model.md``, Loop
 CALL_PURPOSES: tuple[str, ...] = ("plan", "message", "oracle")
 """What an LLM call was for (format 1.1; a call without the field is a ``plan`` call)."""
 
+MAX_STEPS = 10 ** 8
+"""Upper bound of a step budget (and so of every step): a few years of 1 s steps."""
+MAX_SECONDS_PER_STEP = 3600.0
+MAX_LATENCY_S = 86_400.0
+"""One LLM call takes at most a day."""
+MAX_TOKENS = 10 ** 9
+"""Tokens of one LLM call, in or out, at most."""
+MAX_SUBGOALS = 10 ** 6
+"""The bounds keep every sum the replay forms (tokens, microseconds of latency, costs) far from
+the range of a 64-bit integer, so that no valid trace can make the arithmetic wrap."""
+
+LIMITS: dict[str, dict[str, float]] = {
+    "episode": {"step_budget": MAX_STEPS, "seconds_per_step": MAX_SECONDS_PER_STEP,
+                "subgoals_done": MAX_SUBGOALS, "subgoals_total": MAX_SUBGOALS},
+    "decision": {"subgoals_completed": MAX_SUBGOALS},
+    "llm_call": {"latency_s": MAX_LATENCY_S, "input_tokens": MAX_TOKENS, "output_tokens": MAX_TOKENS},
+    "event": {},
+}
+"""The largest value of each bounded field, by record kind (steps are bounded by the step
+budget). Kept beside the JSON Schemas, not in them: the schemas are stored in every trace file,
+and the files that exist must keep their bytes."""
+
 _NAME = {"type": "string", "minLength": 1}
 _STEP = {"type": "integer", "minimum": 0}
 _COUNT = {"type": "integer", "minimum": 0}
