@@ -28,6 +28,7 @@ the JSON Schemas in ``validate``).
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections.abc import Iterator
@@ -51,15 +52,39 @@ FIELDS_BY_MINOR: dict[int, dict[str, tuple[str, ...]]] = {
 
 REQUIRED: dict[str, tuple[str, ...]] = {kind: tuple(sch["required"]) for kind, sch in _SCHEMA_OF.items()}
 """The fields each message kind must carry (non-null), from its JSON Schema."""
-_RECORD_VALIDATOR = jsonschema.Draft202012Validator(S.EPISODE_SCHEMA)
+_SHARED = ("agents", "plan_types", "metadata_fields")
+"""Record fields every episode of a corpus repeats: checked against their part of the schema
+once per distinct value (they are most of the schema check's cost), the rest of the record
+against the schema without them; the two together are exactly the whole schema (its other
+keywords do not look into these fields)."""
+_RECORD_VALIDATOR = jsonschema.Draft202012Validator(
+    {**S.EPISODE_SCHEMA, "properties": {k: (True if k in _SHARED else v) for k, v in S.EPISODE_SCHEMA["properties"].items()}})
+_PART_VALIDATORS = {k: jsonschema.Draft202012Validator(S.EPISODE_SCHEMA["properties"][k]) for k in _SHARED}
+
+
+@functools.lru_cache(maxsize=1024)
+def _part_errors(key: str, text: str) -> tuple[tuple[str, str], ...]:
+    return tuple((f"{key}/{w}" if w else key, m) for w, m in _path_errors(_PART_VALIDATORS[key], json.loads(text)))
+
+
+def _path_errors(validator: jsonschema.Draft202012Validator, obj: Any) -> list[tuple[str, str]]:
+    return [("/".join(str(p) for p in err.absolute_path), err.message)
+            for err in sorted(validator.iter_errors(obj), key=lambda e: list(e.absolute_path))]
+
+
+def _record_schema_errors(record: dict[str, Any]) -> list[str]:
+    found = _path_errors(_RECORD_VALIDATOR, record)
+    for key in _SHARED:
+        if key in record:
+            found += _part_errors(key, json.dumps(record[key], sort_keys=True))
+    return [f"{w}: {m}" if w else m for w, m in sorted(found, key=lambda e: e[0].split("/"))]
 MESSAGE_VALIDATORS = {kind: jsonschema.Draft202012Validator(sch) for kind, sch in _SCHEMA_OF.items()}
 
 
 def schema_errors(validator: jsonschema.Draft202012Validator, obj: Any) -> Iterator[str]:
     """A JSON Schema's complaints about ``obj``, as ``path: message``, in path order."""
-    for err in sorted(validator.iter_errors(obj), key=lambda e: list(e.absolute_path)):
-        where = "/".join(str(p) for p in err.absolute_path)
-        yield f"{where}: {err.message}" if where else err.message
+    for where, message in _path_errors(validator, obj):
+        yield f"{where}: {message}" if where else message
 
 
 def non_finite(obj: Any, path: str = "") -> str | None:
@@ -95,7 +120,7 @@ def record_shape_problems(record: Any) -> list[str]:
         return ["episode record must be a JSON object"]
     if (bad := non_finite(record)) is not None:
         return [f"episode record: {bad}: must be a finite number"]
-    errors = [f"episode record: {e}" for e in schema_errors(_RECORD_VALIDATOR, record)]
+    errors = [f"episode record: {e}" for e in _record_schema_errors(record)]
     return errors or [f"episode record: {name}: {record[name]!r} is greater than the maximum of {top:g}"
                       for name, top in S.LIMITS["episode"].items() if record.get(name) is not None and record[name] > top]
 
