@@ -15,6 +15,8 @@ from pathlib import Path
 
 import polars as pl
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from tracefactory import write_small
 
 from cachesim.cli import EXIT_BROKEN_PIPE, main
@@ -352,3 +354,151 @@ def test_5_a_wrapped_counter_is_refused_not_reported() -> None:
     result = SimpleNamespace(data=SimpleNamespace(info=SimpleNamespace(episode_id="e7")))
     with pytest.raises(ConfigError, match="episode 'e7': the replay's wait_us counter overflowed"):
         _check_counters(c, np.array([0, 0]), [result])
+
+
+# -- 10. a killed synth leaves no corpus that looks complete ---------------------------------
+
+def test_10_synth_writes_a_manifest_last_and_reads_check_it(tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    from cachesim.trace import trace_paths
+    from cachesim.trace.manifest import MANIFEST_NAME
+
+    out = tmp_path / "corpus"
+    assert main(["synth", "--benchmark", "tdw-mat", "--episodes", "3", "--train-episodes", "1",
+                 "--out", str(out)]) == 0
+    doc = json.loads((out / MANIFEST_NAME).read_text())
+    assert doc["complete"] is True and len(doc["files"]) == 4
+    assert len(trace_paths(out)) == 3
+    capsys.readouterr()
+    # A run killed after some files: the manifest it wrote first says unfinished.
+    first = sorted(out.glob("*.mcap"))[0]
+    (out / MANIFEST_NAME).write_text(json.dumps({"manifest_version": 1, "complete": False}))
+    for command in (["validate", str(out)], ["replay", str(out), "--strategy", "sync"]):
+        assert main(command) != 0
+        assert "never finished" in capsys.readouterr().err
+    # A finished corpus that lost a file, or gained one.
+    assert main(["synth", "--benchmark", "tdw-mat", "--episodes", "3", "--train-episodes", "1",
+                 "--out", str(out)]) == 0
+    first.unlink()
+    with pytest.raises(TraceError, match="listed in the manifest but missing"):
+        trace_paths(out)
+    (out / "train").rename(tmp_path / "elsewhere")
+    with pytest.raises(TraceError, match="listed in the manifest but missing"):
+        trace_paths(out)
+
+
+# -- 11. smaller ones ------------------------------------------------------------------------
+
+def test_11_locality_on_an_empty_folder_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["locality", str(tmp_path)]) == 2
+    assert "no trace (*.mcap) found" in capsys.readouterr().err
+
+
+def _writer(path: Path):
+    from tracefactory import make_info
+
+    from cachesim.trace.writer import TraceWriter
+
+    return TraceWriter(path, make_info())
+
+
+@pytest.mark.parametrize(("record", "message"), [
+    (lambda w: (w.decision("alice", step=5, end_step=8, plan="p", plan_type="explore", metadata={"held": 0, "carrying": False}),
+                w.decision("alice", step=2, end_step=3, plan="p", plan_type="explore", metadata={"held": 0, "carrying": False})),
+     "steps must not decrease"),
+    (lambda w: w.decision("alice", step=5, end_step=500, plan="p", plan_type="explore",
+                          metadata={"held": 0, "carrying": False}), "exceeds the step budget"),
+    (lambda w: w.decision("alice", step=0, end_step=3, plan="p", plan_type="explore", available=["fly"],
+                          metadata={"held": 0, "carrying": False}), "available plan type 'fly'"),
+    (lambda w: w.llm_call("alice", step=2.7, latency_s=1.0, input_tokens=1, output_tokens=1, model="m", plan="p"),
+     "step must be an integer; got 2.7"),
+    (lambda w: w.decision("alice", step=0, end_step=3, plan="p", plan_type="explore",
+                          metadata={"held": 1.5, "carrying": False}), "metadata 'held' must be an integer"),
+])
+def test_11_trace_writer_writes_nothing_validate_rejects(tmp_path: Path, record, message: str) -> None:
+    path = tmp_path / "w.mcap"
+    with pytest.raises(TraceError, match=re.escape(message)):
+        with _writer(path) as w:
+            record(w)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_11_trace_writer_refuses_data_after_close(tmp_path: Path) -> None:
+    w = _writer(tmp_path / "w.mcap")
+    w.close()
+    with pytest.raises(TraceError, match="the writer is closed"):
+        w.event(step=1, kind="late")
+
+
+def test_11_duplicate_json_keys_are_refused(tmp_path: Path) -> None:
+    from tracefactory import decision, make_info, write_raw
+
+    from cachesim.trace import read_episode
+    from cachesim.trace.reader import decode_episode_record
+    from cachesim.trace.validate import validate_file
+
+    twice = (b'{"agent":"alice","index":0,"step":0,"plan":"p","plan_type":"explore","plan_type":"grasp",'
+             b'"metadata":{"held":0,"carrying":false},"end_step":1,"outcome":"completed","subgoals_completed":0}')
+    path = write_raw(tmp_path / "dup.mcap", make_info().to_json(), [("/decisions/alice", decision()),
+                                                                     ("/decisions/alice", twice)])
+    assert any("key 'plan_type' appears twice" in p.message for p in validate_file(str(path)))
+    with pytest.raises(TraceError, match=r"/decisions/alice #1: .*key 'plan_type' appears twice in one object"):
+        read_episode(path)
+    record = make_info().to_json()
+    text = json.dumps(record)[:-1] + ', "success": true}'
+    with pytest.raises(TraceError, match="key 'success' appears twice"):
+        decode_episode_record("x.mcap", {"cachesim.episode": {"format_version": "1.2", "episode": text}})
+
+
+# -- fuzz: validate and the reader agree on every crafted file --------------------------------
+
+_FUZZ_VALUES = st.one_of(
+    st.none(), st.booleans(), st.integers(-3, 3), st.integers(-(2 ** 63), 2 ** 63 - 1),
+    st.sampled_from([0, 1, 4, 99, 100, 101, 2 ** 31, 10 ** 9 + 1, 2 ** 62, 2 ** 64]),
+    st.floats(allow_nan=False, allow_infinity=False, width=64), st.sampled_from([0.5, 1e12, -0.0]),
+    st.sampled_from(["", "alice", "bob", "carol", "explore", "grasp", "fly", "completed", "failed", "oracle"]),
+    st.lists(st.sampled_from(["explore", "grasp", "fly"]), max_size=2),
+)
+
+
+def _base_messages() -> list[tuple[str, dict]]:
+    from tracefactory import decision, llm_call
+
+    return [("/decisions/alice", decision()), ("/decisions/alice", decision(index=1, step=10, end_step=20)),
+            ("/decisions/bob", decision(agent="bob")), ("/llm_calls/alice", llm_call()),
+            ("/llm_calls/alice", llm_call(step=10, decision=1)), ("/llm_calls/bob", llm_call(agent="bob")),
+            ("/events", {"step": 3, "kind": "door", "agent": "bob", "plan_type": None, "detail": None})]
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(edits=st.lists(st.tuples(st.integers(0, 7), st.sampled_from(
+    ["agent", "index", "step", "end_step", "plan_type", "available", "outcome", "subgoals_completed", "productive",
+     "latency_s", "input_tokens", "output_tokens", "decision", "purpose", "kind", "metadata", "held",
+     "step_budget", "subgoals_total", "seconds_per_step", "totals"]), _FUZZ_VALUES), min_size=1, max_size=3))
+def test_fuzz_validate_and_the_reader_agree(tmp_path: Path, edits) -> None:
+    """Any edit of fields (the crafted classes above are some of them): the file validates
+    exactly when it reads, a read fails only with a TraceError, and a file both accept reads
+    to episodes the rules hold for (no negative tokens, nothing past the budget)."""
+    from tracefactory import make_info, write_raw
+
+    from cachesim.trace import read_episode
+    from cachesim.trace.validate import validate_file
+
+    record = make_info().to_json()
+    messages = _base_messages()
+    for at, name, value in edits:
+        if at == 7:
+            record[name if name in record else "step_budget"] = value
+        elif name == "held":
+            messages[at][1]["metadata"] = {**(messages[at][1].get("metadata") or {}), "held": value}
+        else:
+            messages[at][1][name] = value
+    path = write_raw(tmp_path / "fuzz.mcap", record, messages)
+    problems = validate_file(str(path))
+    try:
+        ep = read_episode(path)
+    except TraceError as exc:
+        assert problems, f"the reader refuses a file validate accepts: {exc}"
+        return
+    assert not problems, f"the reader accepts a file validate rejects: {problems}"
+    assert (ep.llm_calls["input_tokens"] >= 0).all() and (ep.decisions["end_step"] <= ep.info.step_budget).all()

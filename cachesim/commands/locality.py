@@ -69,13 +69,15 @@ def render(stats: NgramStats, out: TextIO, *, title: str | None = None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cachesim.trace import read_episodes
+    from cachesim.trace import read_episodes, trace_paths
+    from cachesim.trace.reader import some_traces
 
     if args.n < 1:
         raise ConfigError(f"--n must be >= 1; got {args.n}")
     if args.top < 1:
         raise ConfigError(f"--top must be >= 1; got {args.top}")
-    stats = compute(episode_sequences(read_episodes(args.traces)), n=args.n, top=args.top, by=args.by,
+    paths = some_traces(trace_paths(args.traces), args.traces)
+    stats = compute(episode_sequences(read_episodes(paths)), n=args.n, top=args.top, by=args.by,
                     collapse=args.collapse, start=args.start, condition=args.condition)
     out = sys.stdout
     if args.json:

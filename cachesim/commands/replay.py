@@ -30,6 +30,7 @@ from cachesim.metrics import AGGREGATE_KEYS
 from cachesim.pricing import PriceTable
 from cachesim.seeds import seed_arg
 from cachesim.trace import read_episodes, trace_paths, without_training
+from cachesim.trace.reader import some_traces
 
 SCHEMA_VERSION = 1
 DEFAULT_STRATEGIES = "sync,parallel,speculative,agenticcache"
@@ -208,9 +209,7 @@ def run(args: argparse.Namespace) -> int:
     if args.events:
         inputs = [*paths, *(args.prefill or []), *([args.prices] if args.prices else [])]
         check_output(args.events, option="--events", inputs=inputs, magic=PARQUET_MAGIC, kind="Parquet file")
-    episodes = list(read_episodes(paths))
-    if not episodes:
-        raise ConfigError(f"no trace (*.mcap) found in {', '.join(args.traces)}")
+    episodes = list(read_episodes(some_traces(paths, args.traces)))
     prices = PriceTable.load(args.prices) if args.prices else None
     engine = EngineConfig(blocking=args.blocking, undo_steps=args.undo_steps)
     policy = args.policy.replace(";", ",") if args.policy else None

@@ -10,9 +10,11 @@ from cachesim.commands import COMMANDS
 from cachesim.errors import ConfigError
 from cachesim.llm_models import MODELS
 from cachesim.seeds import seed_arg
-from cachesim.synth import benchmark_names
+from cachesim.synth import benchmark_names, get_profile
 from cachesim.synth.bundle import PRESETS, build_bundle
-from cachesim.synth.generator import generate
+from cachesim.synth.generator import check_request, generate
+from cachesim.trace import manifest
+from cachesim.trace.reader import trace_paths
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -41,17 +43,25 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.preset is None and args.benchmark is None:
+        raise ConfigError("--benchmark is required without --preset")
+    # Refuse a bad request before anything is written.
+    if args.preset is None:
+        check_request(args.benchmark, args.model, args.episodes, args.train_episodes)
+    elif args.benchmark is not None:
+        get_profile(args.benchmark)
+    manifest.begin(args.out)   # a run stopped from here on leaves a folder marked unfinished
     if args.preset is not None:
         cfg = dataclasses.replace(PRESETS[args.preset], seed=args.seed)
         paths = build_bundle(args.out, cfg, benchmarks=[args.benchmark] if args.benchmark else None)
+        manifest.finish(args.out, trace_paths(args.out, include_train=True, check_manifest=False))
         n_train = sum(1 for p in paths if p.parent.name == "train")
         print(f"wrote {len(paths) - n_train} evaluation and {n_train} training episodes (preset {args.preset}, "
               f"seed {args.seed}) to {args.out}")
         return 0
-    if args.benchmark is None:
-        raise ConfigError("--benchmark is required without --preset")
     paths = generate(args.benchmark, args.model, args.episodes, args.seed, args.out,
                      train_episodes=args.train_episodes)
+    manifest.finish(args.out, trace_paths(args.out, include_train=True, check_manifest=False))
     for path in paths:
         print(path)
     n_train = args.train_episodes

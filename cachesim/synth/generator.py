@@ -388,16 +388,21 @@ def generate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: 
     return write_episode(sim, Path(out_dir) / f"{sim.info.episode_id}.mcap")
 
 
-def generate(profile_name: str, model: str, episodes: int, seed: int, out_dir: str | Path,
-             train_episodes: int = 0) -> list[Path]:
-    """Generate ``episodes`` evaluation episodes into ``out_dir`` and ``train_episodes`` training
-    episodes (for cache prefill, from a disjoint seed stream) into ``out_dir/train``."""
+def check_request(profile_name: str, model: str, episodes: int, train_episodes: int = 0) -> tuple[Any, Any]:
+    """The profile and model preset of a :func:`generate` request, after checking it (so that a
+    command can refuse a bad request before it writes anything); raises ConfigError."""
     from cachesim.synth import get_profile
 
     if episodes < 0 or train_episodes < 0:
         raise ConfigError(f"episode counts must be >= 0; got episodes={episodes!r}, train_episodes={train_episodes!r}")
-    profile = get_profile(profile_name)
-    preset = get_model(model)
+    return get_profile(profile_name), get_model(model)
+
+
+def generate(profile_name: str, model: str, episodes: int, seed: int, out_dir: str | Path,
+             train_episodes: int = 0) -> list[Path]:
+    """Generate ``episodes`` evaluation episodes into ``out_dir`` and ``train_episodes`` training
+    episodes (for cache prefill, from a disjoint seed stream) into ``out_dir/train``."""
+    profile, preset = check_request(profile_name, model, episodes, train_episodes)
     out = Path(out_dir)
     paths = [generate_episode(profile, preset, seed, k, out, "eval") for k in range(episodes)]
     paths += [generate_episode(profile, preset, seed, k, out / "train", "train") for k in range(train_episodes)]

@@ -21,7 +21,7 @@ import numpy as np
 import polars as pl
 
 from cachesim.errors import ConfigError, TraceError, UnsupportedVersionError
-from cachesim.trace import rules
+from cachesim.trace import manifest, rules
 from cachesim.trace import schema as S
 from cachesim.trace.episode import (
     META_PREFIX,
@@ -29,6 +29,7 @@ from cachesim.trace.episode import (
     EpisodeInfo,
 )
 from cachesim.trace.records import Contents, read_contents
+from cachesim.trace.scan import key_hash as scan_key
 
 TRACE_SUFFIX = ".mcap"
 
@@ -202,16 +203,58 @@ def _ids(column: pl.Series, names: tuple[str, ...], alias: str) -> pl.Series:
     return column.cast(pl.Enum(names)).to_physical().cast(pl.Int16).alias(alias)
 
 
-def _parse(text: bytes, rows: int, schema: dict[str, pl.DataType]) -> pl.DataFrame | None:
-    """The NDJSON lines as a frame of ``schema``, or None when they do not all parse."""
+@dataclass(frozen=True)
+class _KeyTables:
+    """The keys each message kind may hold, as :func:`cachesim.trace.scan.key_hash` values."""
+
+    allowed: np.ndarray
+    allowed_n: np.ndarray
+    meta_key: int
+    meta: np.ndarray
+    strings: np.ndarray
+    strings_n: np.ndarray
+
+
+def _hash_table(names: dict[str, tuple[str, ...]]) -> tuple[np.ndarray, np.ndarray]:
+    """Per message kind (rows in :data:`_KINDS` order), the key hashes of ``names[kind]``."""
+    hashes = [[scan_key(n) for n in names[kind]] for kind in _KINDS]
+    table = np.zeros((len(_KINDS), max(1, *(len(h) for h in hashes))), dtype=np.uint64)
+    for k, h in enumerate(hashes):
+        table[k, :len(h)] = h
+    return table, np.array([len(h) for h in hashes], dtype=np.int64)
+
+
+_ALLOWED = _hash_table(rules.ALLOWED_KEYS)
+_STRINGS = _hash_table(rules.STRING_KEYS)
+
+
+def _key_tables(info: EpisodeInfo) -> _KeyTables:
+    meta = np.array([scan_key(f.name) for f in info.metadata_fields], dtype=np.uint64)
+    return _KeyTables(*_ALLOWED, scan_key("metadata"), meta, *_STRINGS)
+
+
+def _parse(text: bytes, rows: int, schema: dict[str, pl.DataType], line_kind: np.ndarray | None = None,
+           tables: _KeyTables | None = None) -> tuple[pl.DataFrame | None, int]:
+    """The NDJSON lines as a frame of ``schema`` (None when they do not all parse), and the
+    first line whose keys break the format (-1: none): a key repeated in one object, a field no
+    schema defines or an undeclared metadata field, which polars would read past
+    (:func:`cachesim.trace.scan.check_keys`; ``line_kind`` gives each line's kind)."""
+    from cachesim.trace import scan
+
+    bad = -1
+    if rows and tables is not None and line_kind is not None:
+        meta = tables.meta if tables.meta.size else np.zeros(1, dtype=np.uint64)
+        bad, _ = scan.check_keys(np.frombuffer(text, dtype=np.uint8), line_kind, tables.allowed, tables.allowed_n,
+                                 np.uint64(tables.meta_key), meta, len(tables.meta), tables.strings, tables.strings_n)
     try:
         df = pl.read_ndjson(text, schema=schema) if rows else pl.DataFrame(schema=schema)
     except Exception:  # noqa: BLE001 - polars raises several kinds; the caller names the record
-        return None
-    return df if df.height == rows else None
+        return None, int(bad)
+    return (df if df.height == rows else None), int(bad)
 
 
-def _decode_group(group: list[_Source], key: np.ndarray, df: pl.DataFrame | None) -> dict[str, list[pl.DataFrame]]:
+def _decode_group(group: list[_Source], key: np.ndarray, df: pl.DataFrame | None,
+                  repeated: int = -1) -> dict[str, list[pl.DataFrame]]:
     """Check the parsed messages of files that share agents, plan types and metadata fields,
     and split them back into one frame per file and kind."""
     info = group[0].info
@@ -219,6 +262,13 @@ def _decode_group(group: list[_Source], key: np.ndarray, df: pl.DataFrame | None
     per_file = np.bincount(key // ranks, minlength=len(_KINDS) * len(group)).reshape(len(_KINDS), len(group))
     counts = {kind: per_file[k].tolist() for k, kind in enumerate(_KINDS)}
     sizes = per_file.sum(axis=1).tolist()
+    if repeated >= 0:
+        k = int(np.searchsorted(np.cumsum(sizes), repeated, side="right"))
+        row = repeated - sum(sizes[:k])
+        f = int((key[repeated] // ranks) % len(group))
+        within = row - sum(counts[_KINDS[k]][:f])
+        blob = group[f].messages(_KINDS[k])[within][2]
+        _raise_found(group, rules.Found(_KINDS[k], f, row, rules.key_problem(_KINDS[k], blob, info)), counts)
     if df is None:
         for kind in _KINDS:
             for src in group:
@@ -278,7 +328,7 @@ def message_frames(info: EpisodeInfo, messages: dict[str, list[tuple[int, bytes]
     out = {}
     for kind in _KINDS:
         items = messages.get(kind, [])
-        df = _parse(b"\n".join(blob for _, blob in items), len(items), schema)
+        df, _ = _parse(b"\n".join(blob for _, blob in items), len(items), schema)
         if df is None:
             raise ValueError(f"the {kind} messages do not decode into typed columns")
         out[kind] = with_ids(df, info).with_columns(pl.Series("_file", [0] * len(items), dtype=pl.UInt32),
@@ -340,13 +390,14 @@ class _Run:
     def __init__(self, group: list[_Source], pool: ThreadPoolExecutor | None = None) -> None:
         self.group = group
         text, self.key = _ndjson(group)
-        args = (text, len(self.key), _union_schema(group[0].info))
-        self.parsed: Future[pl.DataFrame | None] | pl.DataFrame | None = (
+        line_kind = (self.key // _ranks(group[0].info)) // len(group)
+        args = (text, len(self.key), _union_schema(group[0].info), line_kind, _key_tables(group[0].info))
+        self.parsed: Future[tuple[pl.DataFrame | None, int]] | tuple[pl.DataFrame | None, int] = (
             pool.submit(_parse, *args) if pool is not None else _parse(*args))
 
     def episodes(self) -> list[Episode]:
-        df = self.parsed.result() if isinstance(self.parsed, Future) else self.parsed
-        frames = _decode_group(self.group, self.key, df)
+        df, repeated = self.parsed.result() if isinstance(self.parsed, Future) else self.parsed
+        frames = _decode_group(self.group, self.key, df, repeated)
         return [Episode(info=src.info, decisions=frames["decision"][j], llm_calls=frames["llm_call"][j],
                         events=frames["event"][j], path=src.path) for j, src in enumerate(self.group)]
 
@@ -432,26 +483,35 @@ def episodes_of(x: Episode | str | os.PathLike[str] | Iterable[Episode | str | o
 
 
 def trace_paths(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]], *,
-                include_train: bool = False) -> list[Path]:
+                include_train: bool = False, check_manifest: bool = True) -> list[Path]:
     """Expand files and directories into a list of trace files, keeping the order of the
     arguments. A directory is searched recursively for ``*.mcap``, sorted, skipping hidden files
     and, unless ``include_train``, its ``train/`` subfolders (the training split is not part of
-    the corpus it sits in; name the ``train/`` folder itself to read it)."""
+    the corpus it sits in; name the ``train/`` folder itself to read it). A directory with a
+    manifest (:mod:`cachesim.trace.manifest`) must hold exactly the files it lists (unless
+    ``check_manifest`` is false: the writer of the manifest, listing what it wrote)."""
     if isinstance(paths, str | os.PathLike):
         paths = [paths]
     out: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
-            out.extend(sorted(
-                q for q in p.rglob(f"*{TRACE_SUFFIX}")
-                if not q.name.startswith(".")
-                and (include_train or TRAIN_DIR not in q.relative_to(p).parts[:-1])
-            ))
+            found = sorted(q for q in p.rglob(f"*{TRACE_SUFFIX}") if not q.name.startswith("."))
+            if check_manifest:
+                manifest.check(p, found)
+            out.extend(q for q in found if include_train or TRAIN_DIR not in q.relative_to(p).parts[:-1])
         elif p.exists():
             out.append(p)
         else:
             raise TraceError(str(p), "", "no such file or directory")
     return out
+
+
+def some_traces(paths: list[Path], given: Iterable[str | os.PathLike[str]]) -> list[Path]:
+    """``paths`` when there is at least one trace; a command has nothing to report on none, so
+    it is refused (naming what was ``given``) rather than answered with an empty result."""
+    if not paths:
+        raise ConfigError(f"no trace (*{TRACE_SUFFIX}) found in {', '.join(map(str, given))}")
+    return paths
 
 
 def read_episodes(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]], *,

@@ -50,6 +50,13 @@ FIELDS_BY_MINOR: dict[int, dict[str, tuple[str, ...]]] = {
 }
 """The optional fields each format minor version added, by record kind."""
 
+ALLOWED_KEYS: dict[str, tuple[str, ...]] = {kind: tuple(sch["properties"]) for kind, sch in _SCHEMA_OF.items()}
+"""The fields each message kind may hold, from its JSON Schema (no other is allowed)."""
+STRING_KEYS: dict[str, tuple[str, ...]] = {
+    kind: tuple(name for name, prop in sch["properties"].items()
+                if (prop.get("type") in ("string", ["string", "null"])) or set(map(type, prop.get("enum", [0]))) == {str})
+    for kind, sch in _SCHEMA_OF.items()}
+"""The fields each message kind holds as a string (or null), from its JSON Schema."""
 REQUIRED: dict[str, tuple[str, ...]] = {kind: tuple(sch["required"]) for kind, sch in _SCHEMA_OF.items()}
 """The fields each message kind must carry (non-null), from its JSON Schema."""
 _SHARED = ("agents", "plan_types", "metadata_fields")
@@ -193,6 +200,10 @@ def _bound_rules(kind: str) -> list[tuple[pl.Expr, str]]:
     for name, prop in _SCHEMA_OF[kind]["properties"].items():
         types = prop.get("type")
         types = {types} if isinstance(types, str) else set(types or ())
+        if "minLength" in prop:
+            out.append((pl.col(name).str.len_chars() < prop["minLength"],
+                        f"{name}: {{{name}!r}} should be non-empty" if prop["minLength"] == 1
+                        else f"{name}: {{{name}!r}} is shorter than {prop['minLength']} characters"))
         if not types & {"integer", "number"}:
             continue
         c = pl.col(name)
@@ -367,6 +378,22 @@ def _file_problems(frames: dict[str, pl.DataFrame], records: list[dict[str, Any]
                 out.append(Found("episode", f, None, f"wall_clock_us is {wall} but end_step x seconds_per_step plus the "
                                                      f"calls' latencies make {want} (microseconds)"))
     return out
+
+
+def key_problem(kind: str, blob: bytes, info: EpisodeInfo) -> str:
+    """What is wrong with one message that the reader's key scan flagged: a repeated key, or
+    the first complaint of its JSON Schema (a field it does not define, a number where a string
+    belongs), or an undeclared metadata field; the words ``validate`` uses for each."""
+    try:
+        msg = loads_unique(blob)
+    except ValueError as exc:
+        return f"message is not valid JSON ({exc})"
+    for problem in schema_errors(MESSAGE_VALIDATORS[kind], msg):
+        return problem
+    meta = msg.get("metadata")
+    fields = {f.name for f in info.metadata_fields}
+    extra = sorted(set(meta) - fields) if isinstance(meta, dict) else []
+    return f"metadata has undeclared fields {extra}" if extra else "message keys break the format"
 
 
 def loads_unique(text: str | bytes) -> Any:

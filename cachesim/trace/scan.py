@@ -98,3 +98,112 @@ def join_lines(src, start, stop, order, out):
         out[w] = 10
         w += 1
     return w
+
+
+_FNV_OFFSET = np.uint64(14695981039346656037)
+_FNV_PRIME = np.uint64(1099511628211)
+_MAX_DEPTH = 256
+_MAX_KEYS = 4096
+KEYS_OK, KEY_REPEATED, KEY_UNKNOWN, META_KEY_UNKNOWN, NOT_A_STRING = 0, 1, 2, 3, 4
+"""What :func:`check_keys` found on a line."""
+
+
+def key_hash(name: str) -> int:
+    """The hash :func:`check_keys` gives a key written as ``name`` (64-bit FNV-1a of its bytes)."""
+    h = int(_FNV_OFFSET)
+    for b in name.encode():
+        h = ((h ^ b) * int(_FNV_PRIME)) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+@njit(cache=True, nogil=True)
+def _member(h, table, n):
+    for t in range(n):
+        if table[t] == h:
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def check_keys(buf, line_kind, allowed, allowed_n, meta_key, meta_allowed, meta_n, strings, strings_n):
+    """The first line of the NDJSON buffer ``buf`` (uint8) whose keys break the format, and how
+    (``(line, KEY_*)``; ``(-1, KEYS_OK)`` when none does): one object holding a key twice
+    (readers disagree on its value: Python's ``json`` takes the last, polars the first), a
+    top-level key outside ``allowed[line_kind[line]]`` (its first ``allowed_n[...]`` hashes),
+    or, in the object under the top-level key hashed ``meta_key``, a key outside
+    ``meta_allowed[:meta_n]`` (polars would drop either silently), or a value that is neither a
+    string nor null under a top-level key of ``strings[line_kind[line]]`` (polars would turn a
+    number or a boolean into its text). Keys are compared by
+    :func:`key_hash` of their bytes as written; objects nested deeper than 256 levels, or past
+    the 4,096th key of a line, go unchecked (no trace comes near either)."""
+    n = buf.shape[0]
+    stack = np.empty(_MAX_DEPTH, np.int64)
+    ko = np.empty(_MAX_KEYS, np.int64)
+    kh = np.empty(_MAX_KEYS, np.uint64)
+    depth = 0
+    next_obj = 0
+    meta_obj = -1
+    last_top = np.uint64(0)
+    k = 0
+    line = 0
+    i = 0
+    while i <= n:
+        if i == n or buf[i] == 10:
+            for a in range(k):
+                for b in range(a + 1, k):
+                    if ko[a] == ko[b] and kh[a] == kh[b]:
+                        return line, KEY_REPEATED
+            if i == n:
+                break
+            k = 0
+            depth = 0
+            meta_obj = -1
+            line += 1
+            i += 1
+            continue
+        c = buf[i]
+        if c == 34:
+            h = _FNV_OFFSET
+            i += 1
+            while i < n and buf[i] != 34 and buf[i] != 10:
+                if buf[i] == 92 and i + 1 < n:
+                    h = (h ^ np.uint64(buf[i])) * _FNV_PRIME
+                    i += 1
+                h = (h ^ np.uint64(buf[i])) * _FNV_PRIME
+                i += 1
+            if i < n and buf[i] == 34:
+                i += 1
+            j = i
+            while j < n and (buf[j] == 32 or buf[j] == 9 or buf[j] == 13):
+                j += 1
+            if j < n and buf[j] == 58 and 0 < depth <= _MAX_DEPTH:
+                obj = stack[depth - 1]
+                if depth == 1:
+                    last_top = h
+                    kind = line_kind[line] if line < line_kind.shape[0] else 0
+                    if not _member(h, allowed[kind], allowed_n[kind]):
+                        return line, KEY_UNKNOWN
+                    if _member(h, strings[kind], strings_n[kind]):
+                        v = j + 1
+                        while v < n and (buf[v] == 32 or buf[v] == 9 or buf[v] == 13):
+                            v += 1
+                        if v < n and buf[v] != 34 and buf[v] != 110:
+                            return line, NOT_A_STRING
+                elif depth == 2 and obj == meta_obj and not _member(h, meta_allowed, meta_n):
+                    return line, META_KEY_UNKNOWN
+                if k < _MAX_KEYS:
+                    ko[k] = obj
+                    kh[k] = h
+                    k += 1
+            continue
+        if c == 123:
+            if depth < _MAX_DEPTH:
+                stack[depth] = next_obj
+            if depth == 1 and last_top == meta_key:
+                meta_obj = next_obj
+            depth += 1
+            next_obj += 1
+        elif c == 125 and depth > 0:
+            depth -= 1
+        i += 1
+    return -1, KEYS_OK

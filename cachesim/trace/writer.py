@@ -15,6 +15,7 @@ crash never leaves a half-written file under the final name.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import tempfile
 from dataclasses import replace
@@ -35,6 +36,15 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def _integer(path: Path, where: str, name: str, value: Any) -> int:
+    """``value`` as an int when it is an integer (an integral float too); anything else is
+    refused rather than truncated (``int(2.7)`` is 2)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or (
+            not isinstance(value, numbers.Integral) and not float(value).is_integer()):
+        raise TraceError(str(path), where, f"{name} must be an integer; got {value!r}")
+    return int(value)
 
 
 class TraceWriter:
@@ -101,7 +111,8 @@ class TraceWriter:
             raise TraceError(str(self.path), f"agent {agent!r}", "begin_plan while a plan is running; call end_plan first")
         index = self._index[agent]
         self._open[agent] = {
-            "agent": agent, "index": index, "step": int(step), "plan": plan, "plan_type": plan_type,
+            "agent": agent, "index": index, "step": _integer(self.path, f"agent {agent!r}", "step", step),
+            "plan": plan, "plan_type": plan_type,
             "metadata": dict(metadata), "available": list(available) if available is not None else None,
             "_time_s": time_s,
         }
@@ -119,7 +130,9 @@ class TraceWriter:
         if rec is None:
             raise TraceError(str(self.path), f"agent {agent!r}", "end_plan without a running plan")
         time_s = rec.pop("_time_s")
-        rec.update(end_step=int(end_step), outcome=outcome, subgoals_completed=int(subgoals_completed))
+        where = f"decision {rec['index']} of {agent!r}"
+        rec.update(end_step=_integer(self.path, where, "end_step", end_step), outcome=outcome,
+                   subgoals_completed=_integer(self.path, where, "subgoals_completed", subgoals_completed))
         if productive is not None:
             rec["productive"] = bool(productive)
         self._write_decision(rec, time_s)
@@ -145,6 +158,10 @@ class TraceWriter:
         (the default when left out), ``message`` or ``oracle``.
         """
         self._check_agent(agent)
+        where = f"llm call of {agent!r} at step {step}"
+        step, input_tokens, output_tokens = (_integer(self.path, where, name, v) for name, v in
+                                             (("step", step), ("input_tokens", input_tokens),
+                                              ("output_tokens", output_tokens)))
         if not (isinstance(latency_s, int | float) and math.isfinite(latency_s) and latency_s >= 0):
             raise TraceError(str(self.path), f"llm call of {agent!r} at step {step}", f"latency_s must be finite and >= 0; got {latency_s!r}")
         if min(input_tokens, output_tokens) < 0:
@@ -170,8 +187,10 @@ class TraceWriter:
     def event(self, *, step: int, kind: str, agent: str | None = None, plan_type: str | None = None,
               detail: str | None = None, time_s: float | None = None) -> None:
         """Record an environment event (e.g. another agent took the target) at ``step``."""
+        self._check_open()
         if agent is not None:
             self._check_agent(agent)
+        step = _integer(self.path, f"event at step {step}", "step", step)
         self._totals["events"] += 1
         msg = {"step": int(step), "kind": kind, "agent": agent, "plan_type": plan_type, "detail": detail}
         self._write(S.EVENT_TOPIC, msg, self._time(step, time_s))
@@ -182,6 +201,7 @@ class TraceWriter:
         (default: the step budget). Written on close, with the episode's ``end_step`` (default:
         the last plan end or call step) and its sync ``wall_clock_us`` (format 1.1): ``end_step x
         round(seconds_per_step x 1e6)`` plus every call's ``round(latency_s x 1e6)``."""
+        self._check_open()
         for agent in list(self._open):
             last = max(self._open[agent]["step"], end_step if end_step is not None else self.info.step_budget)
             self.end_plan(agent, end_step=last, outcome="canceled")
@@ -208,10 +228,26 @@ class TraceWriter:
         self._stream.flush()
         os.fsync(self._stream.fileno())
         self._stream.close()
+        self._closed = True
+        try:
+            self._check_written()
+        except BaseException:
+            self._tmp.unlink(missing_ok=True)
+            raise
         os.chmod(self._tmp, 0o666 & ~_umask())
         os.replace(self._tmp, self.path)
-        self._closed = True
         return self.path
+
+    def _check_written(self) -> None:
+        """Read the file back under the format's rules (:mod:`cachesim.trace.rules`, what every
+        reader enforces): the writer never leaves a file that ``validate`` rejects, whatever it
+        was given (steps going back, plans past the budget, repeated metadata fields, ...)."""
+        from cachesim.trace.reader import read_episode
+
+        try:
+            read_episode(self._tmp)
+        except TraceError as exc:
+            raise TraceError(str(self.path), exc.record, f"not written: the data given breaks the format: {exc.message}") from None
 
     def abort(self) -> None:
         """Drop the temporary file; nothing appears under the final name."""
@@ -242,7 +278,12 @@ class TraceWriter:
         self._seq[cid] = 0
         return cid
 
+    def _check_open(self) -> None:
+        if self._closed:
+            raise TraceError(str(self.path), "", "the writer is closed: nothing more can be recorded in this file")
+
     def _check_agent(self, agent: str) -> None:
+        self._check_open()
         if agent not in self._agents:
             raise TraceError(str(self.path), f"agent {agent!r}", f"unknown agent; the episode has {sorted(self._agents)}")
 
@@ -266,7 +307,8 @@ class TraceWriter:
             raise TraceError(str(self.path), where, "a failed plan cannot be productive")
         if rec.get("productive") is False and rec["subgoals_completed"] > 0:
             raise TraceError(str(self.path), where, "a plan that completed sub-goals is productive")
-        rec["metadata"] = {k: (bool(v) if self._fields[k].type == "bool" else int(v)) for k, v in rec["metadata"].items()}
+        rec["metadata"] = {k: (bool(v) if self._fields[k].type == "bool" else _integer(self.path, where, f"metadata {k!r}", v))
+                           for k, v in rec["metadata"].items()}
         self._last_end = max(self._last_end, rec["end_step"])
         self._totals["decisions"] += 1
         self._write(S.DECISION_TOPIC.format(agent=rec["agent"]), rec, self._time(rec["step"], time_s))
