@@ -502,3 +502,68 @@ def test_fuzz_validate_and_the_reader_agree(tmp_path: Path, edits) -> None:
         return
     assert not problems, f"the reader accepts a file validate rejects: {problems}"
     assert (ep.llm_calls["input_tokens"] >= 0).all() and (ep.decisions["end_step"] <= ep.info.step_budget).all()
+
+
+_LEAVES = st.one_of(st.none(), st.booleans(), st.integers(-3, 2 ** 70), st.floats(), st.text(max_size=5),
+                    st.sampled_from(["sync", "agenticcache", "recorded", "lognormal", "queue", "auto", "gpt-5",
+                                     "trace", "explore", "go to", "<s>", "success", "wait"]))
+
+
+def _tree(keys: list[str]):
+    return st.recursive(_LEAVES, lambda c: st.one_of(st.lists(c, max_size=3), st.dictionaries(st.sampled_from(keys), c,
+                                                                                              max_size=3)),
+                        max_leaves=8)
+
+
+@pytest.fixture(scope="module")
+def fuzz_corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from cachesim.synth.generator import generate
+
+    root = tmp_path_factory.mktemp("fuzz") / "c"
+    generate("tdw-mat", "gpt-5", 2, 0, root, train_episodes=1)
+    return root
+
+
+_KNOBS = ["name", "start", "stop", "step", "num", "log", "order", "capacity", "scale", "slots", "base", "warm",
+          "updates", "seconds", "sigma", "undo_steps", "blocking", "seeds", "target_model", "stream", "rpm"]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(sweep=st.dictionaries(st.sampled_from(["name", "seeds", "target_model", "stream"]), _tree(_KNOBS), max_size=2),
+       strategy=st.lists(st.dictionaries(st.sampled_from(_KNOBS + ["policy"]), _tree(_KNOBS), max_size=3),
+                         min_size=1, max_size=2),
+       delay=st.lists(st.dictionaries(st.sampled_from(_KNOBS), _tree(_KNOBS), max_size=3), max_size=2),
+       engine=st.dictionaries(st.sampled_from(["undo_steps", "blocking", "skip_unproductive"]), _tree(_KNOBS), max_size=2))
+def test_fuzz_a_sweep_file_is_planned_or_refused_with_a_cachesim_error(fuzz_corpus: Path, sweep, strategy, delay,
+                                                                      engine) -> None:
+    from cachesim.errors import CachesimError
+    from cachesim.sweep import plan_from_dict
+
+    doc = {"sweep": sweep, "corpus": [{"name": "c", "traces": [str(fuzz_corpus / "*.mcap")],
+                                       "prefill": str(fuzz_corpus / "train")}],
+           "strategy": strategy, "delay": delay, "engine": engine}
+    try:
+        plan_from_dict(doc)
+    except CachesimError:
+        pass
+
+
+_CACHE_KEYS = ["bigrams", "success", "failure", "unigrams", "agent", "cache", "format", "entries", "context", "next",
+               "count", "benchmark", "version", "cachesim_prefill", "sources", "transitions", "field_map", ""]
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(doc=_tree(_CACHE_KEYS), strict=st.booleans())
+def test_fuzz_importers_refuse_any_json_with_a_cachesim_error(tmp_path: Path, doc, strict: bool) -> None:
+    from cachesim.cachefiles import parse_cache_bytes
+    from cachesim.errors import CachesimError
+    from cachesim.prefill import Prefill
+
+    data = json.dumps(doc).encode()
+    path = tmp_path / "x.json"
+    path.write_bytes(data)
+    for read in (lambda: parse_cache_bytes(data, "x.json", strict=strict), lambda: Prefill.load(path)):
+        try:
+            read()
+        except CachesimError:
+            pass

@@ -213,6 +213,8 @@ class _KeyTables:
     meta: np.ndarray
     strings: np.ndarray
     strings_n: np.ndarray
+    not_null: np.ndarray
+    not_null_n: np.ndarray
 
 
 def _hash_table(names: dict[str, tuple[str, ...]]) -> tuple[np.ndarray, np.ndarray]:
@@ -226,11 +228,12 @@ def _hash_table(names: dict[str, tuple[str, ...]]) -> tuple[np.ndarray, np.ndarr
 
 _ALLOWED = _hash_table(rules.ALLOWED_KEYS)
 _STRINGS = _hash_table(rules.STRING_KEYS)
+_NOT_NULL = _hash_table(rules.NOT_NULL_KEYS)
 
 
 def _key_tables(info: EpisodeInfo) -> _KeyTables:
     meta = np.array([scan_key(f.name) for f in info.metadata_fields], dtype=np.uint64)
-    return _KeyTables(*_ALLOWED, scan_key("metadata"), meta, *_STRINGS)
+    return _KeyTables(*_ALLOWED, scan_key("metadata"), meta, *_STRINGS, *_NOT_NULL)
 
 
 def _parse(text: bytes, rows: int, schema: dict[str, pl.DataType], line_kind: np.ndarray | None = None,
@@ -245,7 +248,8 @@ def _parse(text: bytes, rows: int, schema: dict[str, pl.DataType], line_kind: np
     if rows and tables is not None and line_kind is not None:
         meta = tables.meta if tables.meta.size else np.zeros(1, dtype=np.uint64)
         bad, _ = scan.check_keys(np.frombuffer(text, dtype=np.uint8), line_kind, tables.allowed, tables.allowed_n,
-                                 np.uint64(tables.meta_key), meta, len(tables.meta), tables.strings, tables.strings_n)
+                                 np.uint64(tables.meta_key), meta, len(tables.meta), tables.strings, tables.strings_n,
+                                 tables.not_null, tables.not_null_n)
     try:
         df = pl.read_ndjson(text, schema=schema) if rows else pl.DataFrame(schema=schema)
     except Exception:  # noqa: BLE001 - polars raises several kinds; the caller names the record

@@ -57,6 +57,12 @@ STRING_KEYS: dict[str, tuple[str, ...]] = {
                 if (prop.get("type") in ("string", ["string", "null"])) or set(map(type, prop.get("enum", [0]))) == {str})
     for kind, sch in _SCHEMA_OF.items()}
 """The fields each message kind holds as a string (or null), from its JSON Schema."""
+NOT_NULL_KEYS: dict[str, tuple[str, ...]] = {
+    kind: tuple(name for name, prop in sch["properties"].items()
+                if "null" not in ([prop["type"]] if isinstance(prop.get("type"), str) else prop.get("type", []))
+                and None not in prop.get("enum", [0]))
+    for kind, sch in _SCHEMA_OF.items()}
+"""The fields each message kind may leave out but not give as null, from its JSON Schema."""
 REQUIRED: dict[str, tuple[str, ...]] = {kind: tuple(sch["required"]) for kind, sch in _SCHEMA_OF.items()}
 """The fields each message kind must carry (non-null), from its JSON Schema."""
 _SHARED = ("agents", "plan_types", "metadata_fields")
@@ -359,7 +365,9 @@ def _file_problems(frames: dict[str, pl.DataFrame], records: list[dict[str, Any]
     subgoals = total("decision", d["subgoals_completed"].to_numpy())
     last_plan = total("decision", d["end_step"].to_numpy(), np.maximum)
     last_call = total("llm_call", c["step"].to_numpy(), np.maximum)
-    call_us = total("llm_call", np.rint(c["latency_s"].to_numpy() * US_PER_S))
+    # A latency past its bound is a problem already; clipped here so the sum stays an integer.
+    latency = np.nan_to_num(np.clip(c["latency_s"].to_numpy(), 0.0, S.MAX_LATENCY_S))
+    call_us = total("llm_call", np.rint(latency * US_PER_S))
     out: list[Found] = []
     for f, rec in enumerate(records):
         for key, value in (rec.get("totals") or {}).items():

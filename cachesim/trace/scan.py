@@ -104,7 +104,7 @@ _FNV_OFFSET = np.uint64(14695981039346656037)
 _FNV_PRIME = np.uint64(1099511628211)
 _MAX_DEPTH = 256
 _MAX_KEYS = 4096
-KEYS_OK, KEY_REPEATED, KEY_UNKNOWN, META_KEY_UNKNOWN, NOT_A_STRING = 0, 1, 2, 3, 4
+KEYS_OK, KEY_REPEATED, KEY_UNKNOWN, META_KEY_UNKNOWN, NOT_A_STRING, NULL = 0, 1, 2, 3, 4, 5
 """What :func:`check_keys` found on a line."""
 
 
@@ -125,7 +125,8 @@ def _member(h, table, n):
 
 
 @njit(cache=True, nogil=True)
-def check_keys(buf, line_kind, allowed, allowed_n, meta_key, meta_allowed, meta_n, strings, strings_n):
+def check_keys(buf, line_kind, allowed, allowed_n, meta_key, meta_allowed, meta_n, strings, strings_n,
+               not_null, not_null_n):
     """The first line of the NDJSON buffer ``buf`` (uint8) whose keys break the format, and how
     (``(line, KEY_*)``; ``(-1, KEYS_OK)`` when none does): one object holding a key twice
     (readers disagree on its value: Python's ``json`` takes the last, polars the first), a
@@ -133,7 +134,8 @@ def check_keys(buf, line_kind, allowed, allowed_n, meta_key, meta_allowed, meta_
     or, in the object under the top-level key hashed ``meta_key``, a key outside
     ``meta_allowed[:meta_n]`` (polars would drop either silently), or a value that is neither a
     string nor null under a top-level key of ``strings[line_kind[line]]`` (polars would turn a
-    number or a boolean into its text). Keys are compared by
+    number or a boolean into its text), or a null under one of ``not_null[...]`` (polars would
+    take it for an absent field). Keys are compared by
     :func:`key_hash` of their bytes as written; objects nested deeper than 256 levels, or past
     the 4,096th key of a line, go unchecked (no trace comes near either)."""
     n = buf.shape[0]
@@ -183,12 +185,13 @@ def check_keys(buf, line_kind, allowed, allowed_n, meta_key, meta_allowed, meta_
                     kind = line_kind[line] if line < line_kind.shape[0] else 0
                     if not _member(h, allowed[kind], allowed_n[kind]):
                         return line, KEY_UNKNOWN
-                    if _member(h, strings[kind], strings_n[kind]):
-                        v = j + 1
-                        while v < n and (buf[v] == 32 or buf[v] == 9 or buf[v] == 13):
-                            v += 1
-                        if v < n and buf[v] != 34 and buf[v] != 110:
-                            return line, NOT_A_STRING
+                    v = j + 1
+                    while v < n and (buf[v] == 32 or buf[v] == 9 or buf[v] == 13):
+                        v += 1
+                    if v < n and buf[v] == 110 and _member(h, not_null[kind], not_null_n[kind]):
+                        return line, NULL
+                    if v < n and buf[v] != 34 and buf[v] != 110 and _member(h, strings[kind], strings_n[kind]):
+                        return line, NOT_A_STRING
                 elif depth == 2 and obj == meta_obj and not _member(h, meta_allowed, meta_n):
                     return line, META_KEY_UNKNOWN
                 if k < _MAX_KEYS:
