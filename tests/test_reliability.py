@@ -567,3 +567,21 @@ def test_fuzz_importers_refuse_any_json_with_a_cachesim_error(tmp_path: Path, do
             read()
         except CachesimError:
             pass
+
+
+def test_1_import_cache_never_writes_over_an_input_or_a_foreign_file(artifact: Path, tmp_path: Path,
+                                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    import shutil
+
+    src = tmp_path / "cache.txt"
+    shutil.copy(artifact / "tdw-mat/action_2gram_grouped_by_start_v2.txt", src)
+    before = src.read_bytes()
+    assert main(["import-cache", str(src), "--out", str(src)]) == 2
+    assert "is also an input" in capsys.readouterr().err and src.read_bytes() == before
+    notes = tmp_path / "notes.json"
+    notes.write_text('{"mine": 1}')
+    assert main(["import-cache", str(src), "--out", str(notes)]) == 2
+    assert "is not a prefill file" in capsys.readouterr().err and notes.read_text() == '{"mine": 1}'
+    prefill = tmp_path / "p.json"
+    assert main(["import-cache", str(src), "--out", str(prefill)]) == 0
+    assert main(["import-cache", str(src), "--out", str(prefill)]) == 0   # an earlier prefill is replaced

@@ -74,7 +74,23 @@ def _field_map(specs: list[str] | None, table: TransitionTable) -> dict[str, str
     return fmap
 
 
+def _check_out(path: str, inputs: list[str]) -> None:
+    """``--out`` may replace an earlier prefill, never an input nor any other file."""
+    from cachesim.errors import CachesimError
+    from cachesim.fileio import check_output
+
+    target = check_output(path, option="--out", inputs=inputs)
+    if target.exists():
+        try:
+            Prefill.load(target)
+        except CachesimError:
+            raise ConfigError(f"--out {path}: exists and is not a prefill file; refusing to overwrite it "
+                              "(remove it or give another name)") from None
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.out:
+        _check_out(args.out, args.files)
     tables = [load_cache_file(f, strict=not args.lenient) for f in args.files]
     out = sys.stdout
     if args.json:
