@@ -8,6 +8,7 @@ import dataclasses
 from pathlib import Path
 
 import pytest
+from tracefactory import write_raw
 
 from cachesim import replay
 from cachesim.errors import TraceError
@@ -80,15 +81,16 @@ def test_a_continuation_belongs_to_a_failed_episode_that_ran_out_of_budget(tmp_p
     assert not (tmp_path / "ok.mcap").exists()
     bad = dataclasses.replace(info, format_version="1.2", continuation=Continuation(20, True, 1), end_step=12,
                               wall_clock_us=12_000_000)
-    with TraceWriter(tmp_path / "old.mcap", bad) as w:
+    with pytest.raises(TraceError, match="field 'continuation' is format 1.3; the file says 1.2"), \
+            TraceWriter(tmp_path / "old.mcap", bad) as w:
         w.decision("a", step=0, end_step=18, plan="x", plan_type="x", metadata={})
-    msgs = [p.message for p in validate_file(tmp_path / "old.mcap")]
-    assert any("field 'continuation' is format 1.3" in m for m in msgs)
-    past = dataclasses.replace(bad, format_version="1.3")
-    with TraceWriter(tmp_path / "past.mcap", past) as w:
-        w.decision("a", step=0, end_step=25, plan="x", plan_type="x", metadata={})
-    msgs = [p.message for p in validate_file(tmp_path / "past.mcap")]
-    assert msgs == ["end_step 25 exceeds the continuation's end_step 20"]
+    record = dataclasses.replace(bad, format_version="1.3", totals={"decisions": 1}).to_json()
+    msg = {"agent": "a", "index": 0, "step": 0, "plan": "x", "plan_type": "x", "metadata": {}, "end_step": 25,
+           "outcome": "completed", "subgoals_completed": 0}
+    past = write_raw(tmp_path / "past.mcap", record, [("/decisions/a", msg)])
+    assert [p.message for p in validate_file(str(past))] == ["end_step 25 exceeds the continuation's end_step 20"]
+    with pytest.raises(TraceError, match="end_step 25 exceeds the continuation's end_step 20"):
+        read_episode(past)
 
 
 @pytest.mark.parametrize("bench", ["tdw-game", "behavior-1k"])

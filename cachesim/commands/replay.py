@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING, Any
 from cachesim.commands import COMMANDS, add_model_file_option, load_model_files
 from cachesim.engine_config import BLOCKING_MODES, EngineConfig
 from cachesim.errors import ConfigError
+from cachesim.fileio import PARQUET_MAGIC, atomic_write, check_output
+from cachesim.seeds import seed_arg
 
 if TYPE_CHECKING:
     import polars as pl
@@ -53,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--delay", default="recorded",
                    help="LLM delay model spec: recorded, constant[:seconds=S], lognormal, ttft+tpot, empirical, "
                         "queue:base=MODEL,slots=K|rpm=R (default: recorded)")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default: 0)")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of every random draw (default: 0)")
     p.add_argument("--set", dest="options", action="append", default=[], metavar="STRATEGY.KEY=VALUE",
                    help="a strategy option, e.g. agenticcache.updates=false or speculative.depth=2 (repeatable)")
     p.add_argument("--blocking", choices=BLOCKING_MODES, default=EngineConfig().blocking,
@@ -202,6 +204,7 @@ def run(args: argparse.Namespace) -> int:
     from cachesim.replay import replay
     from cachesim.strategies import STRATEGIES
     from cachesim.trace import read_episodes, trace_paths, without_training
+    from cachesim.trace.reader import some_traces
 
     load_model_files(args)
 
@@ -216,9 +219,10 @@ def run(args: argparse.Namespace) -> int:
     paths = trace_paths(args.traces)
     if args.prefill:
         paths = without_training(paths, trace_paths([x for x in args.prefill if not str(x).lower().endswith(".json")]))
-    episodes = list(read_episodes(paths))
-    if not episodes:
-        raise ConfigError(f"no trace (*.mcap) found in {', '.join(args.traces)}")
+    if args.events:
+        inputs = [*paths, *(args.prefill or []), *([args.prices] if args.prices else [])]
+        check_output(args.events, option="--events", inputs=inputs, magic=PARQUET_MAGIC, kind="Parquet file")
+    episodes = list(read_episodes(some_traces(paths, args.traces)))
     prices = PriceTable.load(args.prices) if args.prices else None
     engine = EngineConfig(blocking=args.blocking, undo_steps=args.undo_steps)
     policy = args.policy.replace(";", ",") if args.policy else None
@@ -236,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
         frames = [r.events.with_columns(pl.lit(n).alias("strategy")).select("strategy", *r.events.columns)
                   for n, r in results.items() if r.events.height]
         events = pl.concat(frames) if frames else pl.DataFrame()
-        events.write_parquet(args.events)
+        atomic_write(args.events, events.write_parquet)
     totals = {n: r.totals for n, r in results.items()}
     models = [args.model or ep.info.planner_model for ep in episodes]
     per_episode, per_agent = _frames(results, models)

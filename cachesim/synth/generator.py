@@ -46,6 +46,7 @@ import numpy as np
 
 from cachesim.errors import CachesimError, ConfigError
 from cachesim.llm_models import ModelPreset, get_model
+from cachesim.seeds import check_seed
 from cachesim.synth.base import BenchmarkProfile, EpisodeModel, PlanChoice
 from cachesim.trace.episode import OUTCOMES, US_PER_S, Agent, Continuation, EpisodeInfo
 from cachesim.trace.writer import TraceWriter
@@ -155,8 +156,9 @@ def episode_id(benchmark: str, model: str, seed: int, index: int, split: str = "
 def episode_seed(benchmark: str, seed: int, index: int, split: str = "eval") -> np.random.SeedSequence:
     """The seed sequence of one episode; its two children drive the task and the LLM draws."""
     _check_split(split)
-    if seed < 0 or index < 0:
-        raise ConfigError(f"seed and episode index must be >= 0; got seed={seed!r}, index={index!r}")
+    check_seed(seed)
+    if isinstance(index, bool) or not isinstance(index, int) or index < 0:
+        raise ConfigError(f"episode index must be an integer >= 0; got index={index!r}")
     return np.random.SeedSequence([seed, SPLITS[split], index, zlib.crc32(benchmark.encode())])
 
 
@@ -352,13 +354,18 @@ class _Run:
         ))
 
 
+def check_continuation(continuation: float) -> None:
+    """A continuation factor is 0 (none) or at least one budget, and finite."""
+    if not (continuation == 0 or continuation >= 1) or not math.isfinite(continuation):
+        raise ConfigError(f"continuation must be 0 or >= 1 (budgets); got {continuation!r}")
+
+
 def simulate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: int, episode_index: int,
                      split: str = "eval", continuation: float = CONTINUATION) -> SimEpisode:
     """Generate one episode in memory (no file); deterministic in its arguments. An evaluation
     episode that runs out of budget is continued to ``continuation`` budgets (:data:`CONTINUATION`;
     0: not at all); a training episode never is (a warm start learns from recorded runs)."""
-    if not (continuation == 0 or continuation >= 1) or not math.isfinite(continuation):
-        raise ConfigError(f"continuation must be 0 or >= 1 (budgets); got {continuation!r}")
+    check_continuation(continuation)
     preset = get_model(model) if isinstance(model, str) else model
     if profile.latency_family not in preset.latency:
         raise ConfigError(f"model {preset.name!r} has no latency for family {profile.latency_family!r}")
@@ -444,17 +451,24 @@ def generate_episode(profile: BenchmarkProfile, model: ModelPreset | str, seed: 
     return write_episode(sim, Path(out_dir) / f"{sim.info.episode_id}.mcap")
 
 
+def check_request(profile_name: str, model: str, episodes: int, train_episodes: int = 0,
+                  continuation: float = CONTINUATION) -> tuple[Any, Any]:
+    """The profile and model preset of a :func:`generate` request, after checking it (so that a
+    command can refuse a bad request before it writes anything); raises ConfigError."""
+    check_continuation(continuation)
+    from cachesim.synth import get_profile
+
+    if episodes < 0 or train_episodes < 0:
+        raise ConfigError(f"episode counts must be >= 0; got episodes={episodes!r}, train_episodes={train_episodes!r}")
+    return get_profile(profile_name), get_model(model)
+
+
 def generate(profile_name: str, model: str, episodes: int, seed: int, out_dir: str | Path,
              train_episodes: int = 0, continuation: float = CONTINUATION) -> list[Path]:
     """Generate ``episodes`` evaluation episodes into ``out_dir`` and ``train_episodes`` training
     episodes (for cache prefill, from a disjoint seed stream) into ``out_dir/train``; evaluation
     episodes that run out of budget are continued to ``continuation`` budgets."""
-    from cachesim.synth import get_profile
-
-    if episodes < 0 or train_episodes < 0:
-        raise ConfigError(f"episode counts must be >= 0; got episodes={episodes!r}, train_episodes={train_episodes!r}")
-    profile = get_profile(profile_name)
-    preset = get_model(model)
+    profile, preset = check_request(profile_name, model, episodes, train_episodes, continuation)
     out = Path(out_dir)
     paths = [generate_episode(profile, preset, seed, k, out, "eval", continuation) for k in range(episodes)]
     paths += [generate_episode(profile, preset, seed, k, out / "train", "train") for k in range(train_episodes)]

@@ -1,0 +1,587 @@
+"""Issue #13, "Reliability": every defect it lists, pinned by a test that fails without its fix.
+
+Each test names the item it pins. The crafted files are small and built here (or by
+:mod:`tracefactory`), so the whole module runs in seconds.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+import struct
+import warnings
+from pathlib import Path
+
+import polars as pl
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from tracefactory import write_small
+
+from cachesim.cli import EXIT_BROKEN_PIPE, main
+from cachesim.errors import REQUIRE_CRC_ENV, TraceError, UncheckedTraceWarning
+from cachesim.trace.records import MAGIC, read_contents
+from cachesim.trace.summary import summarize
+
+_FOOTER = 1 + 8 + 8 + 8 + 4
+
+
+def _without_crcs(data: bytes) -> bytes:
+    """The same file with its data-section and summary CRCs set to 0 (legal MCAP: "not
+    computed"); the chunks keep theirs."""
+    out = bytearray(data)
+    footer_at = len(out) - 8 - _FOOTER
+    summary_start = struct.unpack_from("<Q", out, footer_at + 9)[0]
+    struct.pack_into("<I", out, footer_at + 25, 0)
+    struct.pack_into("<I", out, summary_start - 4, 0)
+    return bytes(out)
+
+
+@pytest.fixture
+def small(tmp_path: Path) -> Path:
+    return write_small(tmp_path / "ev" / "e0.mcap")
+
+
+# -- 1. never write over an input ------------------------------------------------------------
+
+def test_1_events_naming_an_input_trace_is_refused(small: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    before = small.read_bytes()
+    assert main(["replay", str(small), "--strategy", "sync", "--json", "--events", str(small)]) == 2
+    assert "--events" in capsys.readouterr().err
+    assert small.read_bytes() == before
+
+
+def test_1_events_never_replaces_a_file_that_is_not_parquet(small: Path, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    notes = tmp_path / "notes.txt"
+    notes.write_text("mine")
+    assert main(["replay", str(small), "--strategy", "sync", "--events", str(notes)]) == 2
+    assert notes.read_text() == "mine"
+    assert "not a Parquet file" in capsys.readouterr().err
+    # A Parquet file (an earlier event log) is replaced, whole, and nothing is left beside it.
+    out = tmp_path / "events.parquet"
+    pl.DataFrame({"x": [1]}).write_parquet(out)
+    assert main(["replay", str(small), "--strategy", "sync", "--events", str(out)]) == 0
+    assert "strategy" in pl.read_parquet(out).columns
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ev", "events.parquet", "notes.txt"]
+
+
+# -- 6. info verifies checksums --------------------------------------------------------------
+
+def test_6_info_detects_every_flipped_bit_or_reports_the_same(small: Path, tmp_path: Path) -> None:
+    """Flip one bit in every 5th byte: the summary is either refused or unchanged."""
+    good = small.read_bytes()
+    want = summarize(str(small)).to_json()
+    bad = tmp_path / "bad.mcap"
+    for at in range(len(MAGIC), len(good), 5):
+        flipped = bytearray(good)
+        flipped[at] ^= 0x10
+        bad.write_bytes(flipped)
+        try:
+            got = summarize(str(bad)).to_json()
+        except TraceError:
+            continue
+        got["file"] = want["file"]
+        assert got == want, f"a flip at byte {at} changed the summary"
+
+
+# -- 8. a closed pipe is not success ---------------------------------------------------------
+
+class _ClosedPipe(io.StringIO):
+    def write(self, s: str) -> int:
+        raise BrokenPipeError
+
+    def fileno(self) -> int:
+        raise io.UnsupportedOperation
+
+
+@pytest.mark.parametrize("command", ["validate", "info"])
+def test_8_closed_pipe_is_never_success(command: str, small: Path, tmp_path: Path,
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    broken = tmp_path / "ev" / "broken.mcap"
+    broken.write_bytes(small.read_bytes()[:100])
+    monkeypatch.setattr("sys.stdout", _ClosedPipe())
+    assert main([command, str(tmp_path / "ev")]) == EXIT_BROKEN_PIPE
+
+
+# -- 9. files without checksums --------------------------------------------------------------
+
+def test_9_a_file_without_crcs_warns_and_strict_refuses(small: Path, tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    bare = tmp_path / "bare.mcap"
+    bare.write_bytes(_without_crcs(small.read_bytes()))
+    with pytest.warns(UncheckedTraceWarning, match="no checksum"):
+        read_contents(str(bare))
+    with pytest.warns(UncheckedTraceWarning, match="no checksum"):
+        summarize(str(bare))
+    monkeypatch.setenv(REQUIRE_CRC_ENV, "1")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(TraceError, match="no checksum"):
+            read_contents(str(bare))
+        read_contents(str(small))   # a file with CRCs reads without a word
+    monkeypatch.delenv(REQUIRE_CRC_ENV)
+    assert main(["--require-crc", "replay", str(bare), "--strategy", "sync"]) == 2
+    assert "no checksum" in capsys.readouterr().err
+    assert REQUIRE_CRC_ENV not in __import__("os").environ
+    with warnings.catch_warnings():
+        warnings.simplefilter("default", UncheckedTraceWarning)
+        assert main(["replay", str(bare), "--strategy", "sync", "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["episodes"] == 1
+    assert err.startswith(f"cachesim: warning: {bare}: the data section and the summary section have no checksum")
+
+
+# -- 2. a sweep decodes the bytes it planned with --------------------------------------------
+
+def _sweep_doc(folder: Path) -> dict:
+    return {"sweep": {"name": "r"}, "corpus": [{"name": "c", "traces": [str(folder / "*.mcap")]}],
+            "strategy": [{"name": "sync"}]}
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_2_a_trace_replaced_after_planning_gives_no_rows(tmp_path: Path, workers: int) -> None:
+    from cachesim.sweep import ResultStore, plan_from_dict, run_sweep
+    from cachesim.synth.generator import generate
+
+    folder = tmp_path / "c"
+    generate("tdw-mat", "gpt-5", 2, 0, folder)
+    plan = plan_from_dict(_sweep_doc(folder))
+    first, second = sorted(folder.glob("*.mcap"))
+    first.write_bytes(second.read_bytes())          # `synth --out` or `make traces` during the sweep
+    with pytest.raises(TraceError, match=rf"{first.name}.*changed since the sweep was planned"):
+        run_sweep(plan, tmp_path / "out", workers=workers)
+    assert ResultStore(tmp_path / "out").done() == set()
+
+
+# -- 3. one sweep per folder, by an OS lock; rows counted once --------------------------------
+
+_HOLD = """
+import sys, time
+from cachesim.sweep.store import ResultStore
+s = ResultStore(sys.argv[1]); s.lock()
+open(sys.argv[1] + "/.lock", "w").close()   # the pid not yet written: the racy window of #13
+print("locked", flush=True)
+time.sleep(60)
+"""
+
+
+def test_3_a_held_lock_with_an_empty_file_is_not_taken_as_stale(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from cachesim.errors import ConfigError
+    from cachesim.sweep import ResultStore
+
+    holder = subprocess.Popen([sys.executable, "-c", _HOLD, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(ConfigError, match="in use by another sweep"):
+            ResultStore(tmp_path).lock()
+    finally:
+        holder.kill()
+        holder.wait()
+        holder.stdout.close()
+    s = ResultStore(tmp_path)       # the kernel dropped the dead holder's lock
+    s.lock()
+    s.unlock()
+
+
+def test_3_reading_counts_a_trial_episode_once(tmp_path: Path) -> None:
+    from cachesim.sweep import ResultStore, read_results
+
+    rows = pl.DataFrame({"trial_id": ["a", "a", "b"], "episode": [0, 1, 0], "x": [1.0, 2.0, 3.0]})
+    for _ in range(2):                  # two runs that both wrote the same trials
+        ResultStore(tmp_path).write(rows)
+    assert len(ResultStore(tmp_path).parts()) == 2
+    assert read_results(tmp_path).equals(rows)
+
+
+# -- 11. a sweep removes only its own temporary files -----------------------------------------
+
+def test_11_sweep_lock_keeps_a_users_tmp_files(tmp_path: Path) -> None:
+    from cachesim.sweep import ResultStore
+    from cachesim.sweep.store import TMP_PREFIX
+
+    mine = tmp_path / f"{TMP_PREFIX}notes.txt"
+    mine.write_text("mine")
+    torn = tmp_path / f"{TMP_PREFIX}part-00000001-abc.parquet"
+    torn.write_bytes(b"PAR1 torn")
+    s = ResultStore(tmp_path)
+    s.lock()
+    s.unlock()
+    assert mine.read_text() == "mine" and not torn.exists()
+
+
+# -- 7. one seed rule everywhere -------------------------------------------------------------
+
+@pytest.mark.parametrize("seed", [-1, 2 ** 32, "0", 1.7, True, None])
+def test_7_the_api_refuses_seeds_outside_the_rule(small: Path, seed: object) -> None:
+    from cachesim.errors import ConfigError
+    from cachesim.replay import replay
+    from cachesim.synth.generator import episode_seed
+
+    with pytest.raises(ConfigError, match=r"seed: expected an integer in \[0, 2\*\*32\)"):
+        replay(str(small), strategy="sync", seed=seed)
+    with pytest.raises(ConfigError, match=r"seed: expected an integer"):
+        episode_seed("tdw-mat", seed, 0)
+
+
+@pytest.mark.parametrize("command", [["replay", "X"], ["synth", "--benchmark", "tdw-mat", "--out", "O"],
+                                     ["record", "babyai", "--out", "O"]])
+@pytest.mark.parametrize("seed", ["-1", "4294967296", "1.5"])
+def test_7_every_command_refuses_seeds_outside_the_rule(command: list[str], seed: str,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([*command, "--seed", seed])
+    assert exc.value.code == 2
+    assert f"--seed: expected an integer in [0, 2**32); got {seed}" in capsys.readouterr().err.replace("'", "")
+
+
+def test_7_the_largest_seed_is_accepted_and_reported(small: Path) -> None:
+    from cachesim.replay import replay
+
+    r = replay(str(small), strategy="speculative", seed=2 ** 32 - 1, record_events=False)
+    assert r.config["seed"] == 2 ** 32 - 1
+
+
+# -- 4 and 5. one rule set: what validate rejects, no read accepts ----------------------------
+
+def _rec(**over: object) -> dict:
+    from tracefactory import make_info
+
+    return make_info().to_json() | over
+
+
+def _agents(*ids: str) -> list[dict]:
+    return [{"id": a, "role": "agent"} for a in ids]
+
+
+_D = ("/decisions/alice",)
+BAD_FILES = {
+    # 4: duplicated or dropped messages (as chunk surgery with valid CRCs gives), against the totals
+    "duplicated": (None, [("/decisions/alice", "d0"), ("/decisions/alice", "d0")], "indices must run"),
+    "dropped": (_rec(totals={"decisions": 2, "llm_calls": 0, "events": 0}), [("/decisions/alice", "d0")],
+                "totals.decisions is 2 but the file holds 1"),
+    "negative tokens": (None, [("/decisions/alice", "d0"), ("/llm_calls/alice", {"input_tokens": -5})],
+                        "input_tokens: -5 is less than the minimum of 0"),
+    "negative budget": (_rec(step_budget=-100), [], "step_budget: -100 is less than the minimum of 1"),
+    "agent differs from channel": (None, [("/decisions/alice", {"agent": "bob"})], "does not match the channel's agent"),
+    "agent id with a slash": (_rec(agents=_agents("a/b")), [("/decisions/a/b", {"agent": "a/b"})], "does not match"),
+    "channel of an unknown agent": (None, [("/decisions/carol", {"agent": "carol"})], "not in the episode's agents"),
+    "missing metadata field": (None, [("/decisions/alice", {"metadata": {"held": 1}})], "lacks declared fields"),
+    "null metadata": (None, [("/decisions/alice", {"metadata": None})], "metadata"),
+    "missing record": ("none", [], "not a cachesim episode trace"),
+    "calls going back": (None, [("/decisions/alice", "d0"), ("/llm_calls/alice", {"step": 5}),
+                                ("/llm_calls/alice", {"step": 2})], "steps must not decrease"),
+    "duplicate metadata fields": (_rec(metadata_fields=[{"name": "held", "type": "int"}, {"name": "held", "type": "int"}]),
+                                  [], "metadata field names are not unique"),
+    # 5: bounds, so that no arithmetic wraps and no rate exceeds 1
+    "sub-goals past the total": (None, [("/decisions/alice", {"subgoals_completed": 1000})],
+                                 "subgoals_completed 1000 > the episode's subgoals_total 4"),
+    "tokens past int64 sums": (None, [("/decisions/alice", "d0"), ("/llm_calls/alice", {"input_tokens": 2 ** 62})],
+                               "input_tokens: 4611686018427387904 is greater than the maximum of 1e+09"),
+    "latency of 1e12 s": (None, [("/decisions/alice", "d0"), ("/llm_calls/alice", {"latency_s": 1e12})],
+                          "latency_s: 1000000000000.0 is greater than the maximum of 86400"),
+    "seconds per step": (_rec(seconds_per_step=1e9), [], "seconds_per_step: 1000000000.0 is greater than the maximum"),
+}
+
+
+def _crafted(tmp_path: Path, name: str) -> Path:
+    from tracefactory import decision, llm_call, make_info, write_raw
+
+    record, messages, _ = BAD_FILES[name]
+    msgs = []
+    for topic, over in messages:
+        base = decision if topic.startswith("/decisions/") else llm_call
+        msgs.append((topic, base(**({} if over == "d0" else over))))
+    rec = None if record == "none" else (record or make_info().to_json())
+    return write_raw(tmp_path / "bad.mcap", rec, msgs)
+
+
+@pytest.mark.parametrize("name", list(BAD_FILES))
+def test_4_5_every_read_refuses_what_validate_rejects(name: str, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    from cachesim.trace import read_episode
+    from cachesim.trace.validate import validate_file
+
+    path = _crafted(tmp_path, name)
+    expected = BAD_FILES[name][2]
+    problems = validate_file(str(path))
+    assert any(expected in p.message for p in problems), problems
+    with pytest.raises(TraceError, match=re.escape(expected)) as exc:
+        read_episode(path)
+    assert exc.value.path == str(path)
+    for command in (["replay", str(path), "--strategy", "sync"], ["locality", str(path)]):
+        assert main(command) == 2
+        assert expected in capsys.readouterr().err
+
+
+def test_4_validate_and_the_reader_agree_on_a_good_file(small: Path) -> None:
+    from cachesim.trace import read_episode
+    from cachesim.trace.validate import validate_file
+
+    assert validate_file(str(small)) == []
+    assert read_episode(small).decisions.height == 5
+
+
+@pytest.mark.parametrize(("delay", "message"), [
+    ("constant:seconds=1e12", "constant delay: seconds must be finite, >= 0 and at most 86400"),
+    ("recorded:scale=1e300", "recorded delay: scale must be finite, >= 0 and at most 1000"),
+    ("lognormal:sigma=50", "lognormal delay: sigma must be finite, >= 0 and at most 4"),
+    ("ttft+tpot:tpot_s=1e9", "ttft+tpot delay: tpot_s must be finite, >= 0 and at most 60"),
+])
+def test_5_delay_parameters_are_bounded(small: Path, delay: str, message: str,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["replay", str(small), "--strategy", "sync", "--delay", delay]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_5_a_wrapped_counter_is_refused_not_reported() -> None:
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from cachesim.engine.layout import C
+    from cachesim.errors import ConfigError
+    from cachesim.metrics import _check_counters
+
+    c = np.zeros((2, len(C)), dtype=np.int64)
+    _check_counters(c, np.array([0, 0]), [])
+    c[1, C.WAIT_US] = -(2 ** 63)
+    result = SimpleNamespace(data=SimpleNamespace(info=SimpleNamespace(episode_id="e7")))
+    with pytest.raises(ConfigError, match="episode 'e7': the replay's wait_us counter overflowed"):
+        _check_counters(c, np.array([0, 0]), [result])
+
+
+# -- 10. a killed synth leaves no corpus that looks complete ---------------------------------
+
+def test_10_synth_writes_a_manifest_last_and_reads_check_it(tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    from cachesim.trace import trace_paths
+    from cachesim.trace.manifest import MANIFEST_NAME
+
+    out = tmp_path / "corpus"
+    assert main(["synth", "--benchmark", "tdw-mat", "--episodes", "3", "--train-episodes", "1",
+                 "--out", str(out)]) == 0
+    doc = json.loads((out / MANIFEST_NAME).read_text())
+    assert doc["complete"] is True and len(doc["files"]) == 4
+    assert len(trace_paths(out)) == 3
+    capsys.readouterr()
+    # A run killed after some files: the manifest it wrote first says unfinished.
+    first = sorted(out.glob("*.mcap"))[0]
+    (out / MANIFEST_NAME).write_text(json.dumps({"manifest_version": 1, "complete": False}))
+    for command in (["validate", str(out)], ["replay", str(out), "--strategy", "sync"]):
+        assert main(command) != 0
+        assert "never finished" in capsys.readouterr().err
+    # A finished corpus that lost a file, or gained one.
+    assert main(["synth", "--benchmark", "tdw-mat", "--episodes", "3", "--train-episodes", "1",
+                 "--out", str(out)]) == 0
+    first.unlink()
+    with pytest.raises(TraceError, match="listed in the manifest but missing"):
+        trace_paths(out)
+    (out / "train").rename(tmp_path / "elsewhere")
+    with pytest.raises(TraceError, match="listed in the manifest but missing"):
+        trace_paths(out)
+
+
+# -- 11. smaller ones ------------------------------------------------------------------------
+
+def test_11_locality_on_an_empty_folder_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["locality", str(tmp_path)]) == 2
+    assert "no trace (*.mcap) found" in capsys.readouterr().err
+
+
+def _writer(path: Path):
+    from tracefactory import make_info
+
+    from cachesim.trace.writer import TraceWriter
+
+    return TraceWriter(path, make_info())
+
+
+@pytest.mark.parametrize(("record", "message"), [
+    (lambda w: (w.decision("alice", step=5, end_step=8, plan="p", plan_type="explore", metadata={"held": 0, "carrying": False}),
+                w.decision("alice", step=2, end_step=3, plan="p", plan_type="explore", metadata={"held": 0, "carrying": False})),
+     "steps must not decrease"),
+    (lambda w: w.decision("alice", step=5, end_step=500, plan="p", plan_type="explore",
+                          metadata={"held": 0, "carrying": False}), "exceeds the step budget"),
+    (lambda w: w.decision("alice", step=0, end_step=3, plan="p", plan_type="explore", available=["fly"],
+                          metadata={"held": 0, "carrying": False}), "available plan type 'fly'"),
+    (lambda w: w.llm_call("alice", step=2.7, latency_s=1.0, input_tokens=1, output_tokens=1, model="m", plan="p"),
+     "step must be an integer; got 2.7"),
+    (lambda w: w.decision("alice", step=0, end_step=3, plan="p", plan_type="explore",
+                          metadata={"held": 1.5, "carrying": False}), "metadata 'held' must be an integer"),
+])
+def test_11_trace_writer_writes_nothing_validate_rejects(tmp_path: Path, record, message: str) -> None:
+    path = tmp_path / "w.mcap"
+    with pytest.raises(TraceError, match=re.escape(message)):
+        with _writer(path) as w:
+            record(w)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_11_trace_writer_refuses_data_after_close(tmp_path: Path) -> None:
+    w = _writer(tmp_path / "w.mcap")
+    w.close()
+    with pytest.raises(TraceError, match="the writer is closed"):
+        w.event(step=1, kind="late")
+
+
+def test_11_duplicate_json_keys_are_refused(tmp_path: Path) -> None:
+    from tracefactory import decision, make_info, write_raw
+
+    from cachesim.trace import read_episode
+    from cachesim.trace.reader import decode_episode_record
+    from cachesim.trace.validate import validate_file
+
+    twice = (b'{"agent":"alice","index":0,"step":0,"plan":"p","plan_type":"explore","plan_type":"grasp",'
+             b'"metadata":{"held":0,"carrying":false},"end_step":1,"outcome":"completed","subgoals_completed":0}')
+    path = write_raw(tmp_path / "dup.mcap", make_info().to_json(), [("/decisions/alice", decision()),
+                                                                     ("/decisions/alice", twice)])
+    assert any("key 'plan_type' appears twice" in p.message for p in validate_file(str(path)))
+    with pytest.raises(TraceError, match=r"/decisions/alice #1: .*key 'plan_type' appears twice in one object"):
+        read_episode(path)
+    record = make_info().to_json()
+    text = json.dumps(record)[:-1] + ', "success": true}'
+    with pytest.raises(TraceError, match="key 'success' appears twice"):
+        decode_episode_record("x.mcap", {"cachesim.episode": {"format_version": "1.2", "episode": text}})
+
+
+# -- fuzz: validate and the reader agree on every crafted file --------------------------------
+
+_FUZZ_VALUES = st.one_of(
+    st.none(), st.booleans(), st.integers(-3, 3), st.integers(-(2 ** 63), 2 ** 63 - 1),
+    st.sampled_from([0, 1, 4, 99, 100, 101, 2 ** 31, 10 ** 9 + 1, 2 ** 62, 2 ** 64]),
+    st.floats(allow_nan=False, allow_infinity=False, width=64), st.sampled_from([0.5, 1e12, -0.0]),
+    st.sampled_from(["", "alice", "bob", "carol", "explore", "grasp", "fly", "completed", "failed", "oracle"]),
+    st.lists(st.sampled_from(["explore", "grasp", "fly"]), max_size=2),
+)
+
+
+def _base_messages() -> list[tuple[str, dict]]:
+    from tracefactory import decision, llm_call
+
+    return [("/decisions/alice", decision()), ("/decisions/alice", decision(index=1, step=10, end_step=20)),
+            ("/decisions/bob", decision(agent="bob")), ("/llm_calls/alice", llm_call()),
+            ("/llm_calls/alice", llm_call(step=10, decision=1)), ("/llm_calls/bob", llm_call(agent="bob")),
+            ("/events", {"step": 3, "kind": "door", "agent": "bob", "plan_type": None, "detail": None})]
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(edits=st.lists(st.tuples(st.integers(0, 7), st.sampled_from(
+    ["agent", "index", "step", "end_step", "plan_type", "available", "outcome", "subgoals_completed", "productive",
+     "latency_s", "input_tokens", "output_tokens", "decision", "purpose", "kind", "metadata", "held",
+     "step_budget", "subgoals_total", "seconds_per_step", "totals"]), _FUZZ_VALUES), min_size=1, max_size=3))
+def test_fuzz_validate_and_the_reader_agree(tmp_path: Path, edits) -> None:
+    """Any edit of fields (the crafted classes above are some of them): the file validates
+    exactly when it reads, a read fails only with a TraceError, and a file both accept reads
+    to episodes the rules hold for (no negative tokens, nothing past the budget)."""
+    from tracefactory import make_info, write_raw
+
+    from cachesim.trace import read_episode
+    from cachesim.trace.validate import validate_file
+
+    record = make_info().to_json()
+    messages = _base_messages()
+    for at, name, value in edits:
+        if at == 7:
+            record[name if name in record else "step_budget"] = value
+        elif name == "held":
+            messages[at][1]["metadata"] = {**(messages[at][1].get("metadata") or {}), "held": value}
+        else:
+            messages[at][1][name] = value
+    path = write_raw(tmp_path / "fuzz.mcap", record, messages)
+    problems = validate_file(str(path))
+    try:
+        ep = read_episode(path)
+    except TraceError as exc:
+        assert problems, f"the reader refuses a file validate accepts: {exc}"
+        return
+    assert not problems, f"the reader accepts a file validate rejects: {problems}"
+    assert (ep.llm_calls["input_tokens"] >= 0).all() and (ep.decisions["end_step"] <= ep.info.step_budget).all()
+
+
+_LEAVES = st.one_of(st.none(), st.booleans(), st.integers(-3, 2 ** 70), st.floats(), st.text(max_size=5),
+                    st.sampled_from(["sync", "agenticcache", "recorded", "lognormal", "queue", "auto", "gpt-5",
+                                     "trace", "explore", "go to", "<s>", "success", "wait"]))
+
+
+def _tree(keys: list[str]):
+    return st.recursive(_LEAVES, lambda c: st.one_of(st.lists(c, max_size=3), st.dictionaries(st.sampled_from(keys), c,
+                                                                                              max_size=3)),
+                        max_leaves=8)
+
+
+@pytest.fixture(scope="module")
+def fuzz_corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from cachesim.synth.generator import generate
+
+    root = tmp_path_factory.mktemp("fuzz") / "c"
+    generate("tdw-mat", "gpt-5", 2, 0, root, train_episodes=1)
+    return root
+
+
+_KNOBS = ["name", "start", "stop", "step", "num", "log", "order", "capacity", "scale", "slots", "base", "warm",
+          "updates", "seconds", "sigma", "undo_steps", "blocking", "seeds", "target_model", "stream", "rpm"]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(sweep=st.dictionaries(st.sampled_from(["name", "seeds", "target_model", "stream"]), _tree(_KNOBS), max_size=2),
+       strategy=st.lists(st.dictionaries(st.sampled_from(_KNOBS + ["policy"]), _tree(_KNOBS), max_size=3),
+                         min_size=1, max_size=2),
+       delay=st.lists(st.dictionaries(st.sampled_from(_KNOBS), _tree(_KNOBS), max_size=3), max_size=2),
+       engine=st.dictionaries(st.sampled_from(["undo_steps", "blocking", "skip_unproductive"]), _tree(_KNOBS), max_size=2))
+def test_fuzz_a_sweep_file_is_planned_or_refused_with_a_cachesim_error(fuzz_corpus: Path, sweep, strategy, delay,
+                                                                      engine) -> None:
+    from cachesim.errors import CachesimError
+    from cachesim.sweep import plan_from_dict
+
+    doc = {"sweep": sweep, "corpus": [{"name": "c", "traces": [str(fuzz_corpus / "*.mcap")],
+                                       "prefill": str(fuzz_corpus / "train")}],
+           "strategy": strategy, "delay": delay, "engine": engine}
+    try:
+        plan_from_dict(doc)
+    except CachesimError:
+        pass
+
+
+_CACHE_KEYS = ["bigrams", "success", "failure", "unigrams", "agent", "cache", "format", "entries", "context", "next",
+               "count", "benchmark", "version", "cachesim_prefill", "sources", "transitions", "field_map", ""]
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(doc=_tree(_CACHE_KEYS), strict=st.booleans())
+def test_fuzz_importers_refuse_any_json_with_a_cachesim_error(tmp_path: Path, doc, strict: bool) -> None:
+    from cachesim.cachefiles import parse_cache_bytes
+    from cachesim.errors import CachesimError
+    from cachesim.prefill import Prefill
+
+    data = json.dumps(doc).encode()
+    path = tmp_path / "x.json"
+    path.write_bytes(data)
+    for read in (lambda: parse_cache_bytes(data, "x.json", strict=strict), lambda: Prefill.load(path)):
+        try:
+            read()
+        except CachesimError:
+            pass
+
+
+def test_1_import_cache_never_writes_over_an_input_or_a_foreign_file(artifact: Path, tmp_path: Path,
+                                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    import shutil
+
+    src = tmp_path / "cache.txt"
+    shutil.copy(artifact / "tdw-mat/action_2gram_grouped_by_start_v2.txt", src)
+    before = src.read_bytes()
+    assert main(["import-cache", str(src), "--out", str(src)]) == 2
+    assert "is also an input" in capsys.readouterr().err and src.read_bytes() == before
+    notes = tmp_path / "notes.json"
+    notes.write_text('{"mine": 1}')
+    assert main(["import-cache", str(src), "--out", str(notes)]) == 2
+    assert "is not a prefill file" in capsys.readouterr().err and notes.read_text() == '{"mine": 1}'
+    prefill = tmp_path / "p.json"
+    assert main(["import-cache", str(src), "--out", str(prefill)]) == 0
+    assert main(["import-cache", str(src), "--out", str(prefill)]) == 0   # an earlier prefill is replaced
