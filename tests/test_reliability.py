@@ -585,3 +585,20 @@ def test_1_import_cache_never_writes_over_an_input_or_a_foreign_file(artifact: P
     prefill = tmp_path / "p.json"
     assert main(["import-cache", str(src), "--out", str(prefill)]) == 0
     assert main(["import-cache", str(src), "--out", str(prefill)]) == 0   # an earlier prefill is replaced
+
+
+def test_11_trace_writer_refuses_repeated_metadata_fields_and_unknown_call_plan_types(tmp_path: Path) -> None:
+    from tracefactory import make_info
+
+    from cachesim.trace.episode import FieldSpec
+    from cachesim.trace.writer import TraceWriter
+
+    info = make_info(metadata_fields=(FieldSpec("held", "int", 1), FieldSpec("held", "int", 1)))
+    with pytest.raises(TraceError, match=r"metadata field names are not unique: .*\['held', 'held'\]"):
+        with TraceWriter(tmp_path / "a.mcap", info) as w:
+            w.decision("alice", step=0, end_step=3, plan="p", plan_type="explore", metadata={"held": 0})
+    with pytest.raises(TraceError, match="plan type 'fly' is not in the episode's plan_types"):
+        with _writer(tmp_path / "b.mcap") as w:
+            w.llm_call("alice", step=0, latency_s=1.0, input_tokens=1, output_tokens=1, model="m", plan="p",
+                       plan_type="fly")
+    assert list(tmp_path.iterdir()) == []
