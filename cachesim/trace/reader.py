@@ -152,7 +152,7 @@ class _Source:
                 for seq, blob in self.contents.channel_messages(ids[topic])]
 
 
-_KINDS: tuple[str, ...] = ("decision", "llm_call", "event")
+_KINDS: tuple[str, ...] = rules.KINDS
 
 
 def _union_schema(info: EpisodeInfo) -> dict[str, pl.DataType]:
