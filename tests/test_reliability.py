@@ -602,3 +602,19 @@ def test_11_trace_writer_refuses_repeated_metadata_fields_and_unknown_call_plan_
             w.llm_call("alice", step=0, latency_s=1.0, input_tokens=1, output_tokens=1, model="m", plan="p",
                        plan_type="fly")
     assert list(tmp_path.iterdir()) == []
+
+
+# -- 12 (part). A FIFO named *.mcap is refused, not waited on ---------------------------------
+
+def test_12_a_fifo_named_mcap_is_refused_without_blocking(small: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    fifo = small.parent / "pipe.mcap"
+    os.mkfifo(fifo)
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    for command in (["validate", str(small.parent)], ["info", str(fifo)], ["replay", str(fifo), "--strategy", "sync"]):
+        done = subprocess.run([sys.executable, "-m", "cachesim.cli", *command], capture_output=True, text=True,
+                              timeout=120, env=env)
+        assert done.returncode != 0 and "not a regular file" in done.stdout + done.stderr, command

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import mmap
 import os
+import stat
 import struct
 import threading
 import warnings
@@ -471,18 +472,34 @@ def _check_crcs(path: str, data: bytes | mmap.mmap) -> tuple[int, int] | None:
     return data_end_at, footer_at
 
 
+def _open_trace(path: str):  # noqa: ANN202 - a binary file object
+    """Open a trace for reading, refusing what is not a regular file first: opening a FIFO
+    named ``*.mcap`` would block until something writes to it, and a device never ends."""
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        raise TraceError(path, "", "not a regular file (a FIFO, device or folder cannot be a trace)")
+    return open(path, "rb")
+
+
+def _check_magic(path: str, head: bytes) -> None:
+    """Refuse an empty file or one that does not start as MCAP, before reading the rest."""
+    if len(head) == 0:
+        raise TraceError(path, "header", "file is empty")
+    if head != MAGIC:
+        raise TraceError(path, "header", "not an MCAP file (bad magic bytes)")
+
+
 def read_contents(path: str, data: bytes | None = None) -> Contents:
     """Read every record of an MCAP file; raises TraceError on any damage."""
     if data is None:
         try:
-            with open(path, "rb") as f:
-                data = f.read()
+            with _open_trace(path) as f:
+                head = f.read(len(MAGIC))
+                _check_magic(path, head)
+                data = head + f.read()
         except OSError as exc:
             raise TraceError(path, "", f"cannot read: {exc.strerror or exc}") from None
-    if len(data) == 0:
-        raise TraceError(path, "header", "file is empty")
-    if data[:8] != MAGIC:
-        raise TraceError(path, "header", "not an MCAP file (bad magic bytes)")
+    _check_magic(path, data[:len(MAGIC)])
     ends = _check_crcs(path, data)
     complete = ends is not None
     w = _Walk(path, ends)
@@ -502,15 +519,12 @@ def read_contents(path: str, data: bytes | None = None) -> Contents:
 def read_summary(path: str) -> Summary:
     """Read the header, footer, summary section and metadata records, and no message."""
     try:
-        with open(path, "rb") as f:
+        with _open_trace(path) as f:
             f.seek(0, 2)
             size = f.tell()
-            if size == 0:
-                raise TraceError(path, "header", "file is empty")
             f.seek(0)
             head = f.read(8 + 9 + 4)
-            if head[:8] != MAGIC:
-                raise TraceError(path, "header", "not an MCAP file (bad magic bytes)")
+            _check_magic(path, head[:len(MAGIC)])
             if size < 8 + _FOOTER_LEN + 8:
                 raise TraceError(path, "footer", "file is truncated: too short for a footer")
             f.seek(size - 8 - _FOOTER_LEN)
