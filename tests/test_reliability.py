@@ -618,3 +618,22 @@ def test_12_a_fifo_named_mcap_is_refused_without_blocking(small: Path) -> None:
         done = subprocess.run([sys.executable, "-m", "cachesim.cli", *command], capture_output=True, text=True,
                               timeout=120, env=env)
         assert done.returncode != 0 and "not a regular file" in done.stdout + done.stderr, command
+
+
+# -- 13 (part). A damaged or foreign part in a results folder is named, not a traceback --------
+
+@pytest.mark.parametrize("content", [b"PAR1 torn", "foreign"])
+def test_13_a_damaged_or_foreign_part_is_named(tmp_path: Path, content: bytes | str) -> None:
+    from cachesim.errors import ConfigError
+    from cachesim.sweep import ResultStore
+
+    store = ResultStore(tmp_path)
+    store.write(pl.DataFrame({"trial_id": ["a"], "episode": [0], "x": [1.0]}))
+    bad = tmp_path / "part-00000009-bad.parquet"
+    if content == "foreign":
+        pl.DataFrame({"y": [1]}).write_parquet(bad)
+    else:
+        bad.write_bytes(content)
+    for read in (ResultStore(tmp_path).done, ResultStore(tmp_path).read, ResultStore(tmp_path).schema):
+        with pytest.raises(ConfigError, match=rf"{bad.name}: not a (readable )?results part"):
+            read()

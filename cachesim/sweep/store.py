@@ -23,6 +23,7 @@ import os
 import uuid
 from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import Any
 
 import polars as pl
 
@@ -58,7 +59,7 @@ class ResultStore:
         """Ids of the trials whose rows are in the dataset."""
         out: set[str] = set()
         for p in self.parts():
-            out.update(pl.read_parquet(p, columns=["trial_id"])["trial_id"].unique().to_list())
+            out.update(_read_part(p, ["trial_id"])["trial_id"].unique().to_list())
         return out
 
     def reserve(self, schema: Mapping[str, pl.DataType]) -> None:
@@ -96,11 +97,13 @@ class ResultStore:
         """Rewrite every part whose schema is not ``schema`` (each atomically, same name)."""
         for p in self.parts():
             if list(_part_schema(p).items()) != list(schema.items()):
-                self._write_part(p.name, conform(pl.read_parquet(p), schema))
+                self._write_part(p.name, conform(_read_part(p), schema))
 
     def _write_part(self, name: str, rows: pl.DataFrame) -> Path:
         tmp = self.root / f"{TMP_PREFIX}{name}"
         rows.write_parquet(tmp, compression="zstd", statistics=True)
+        with open(tmp, "rb+") as f:      # on disk before it is renamed: a crash leaves it whole or absent
+            os.fsync(f.fileno())
         final = self.root / name
         os.replace(tmp, final)
         return final
@@ -111,7 +114,7 @@ class ResultStore:
         keep = set(trial_ids) if trial_ids is not None else None
         frames = []
         for p in self.parts():
-            f = pl.read_parquet(p)
+            f = _read_part(p)
             if keep is not None:
                 f = f.filter(pl.col("trial_id").is_in(list(keep)))
             if f.height:
@@ -191,7 +194,32 @@ def conform(rows: pl.DataFrame, schema: Mapping[str, pl.DataType]) -> pl.DataFra
 
 
 def _part_schema(path: Path) -> dict[str, pl.DataType]:
-    return dict(pl.read_parquet_schema(path))
+    return _keyed(path, dict(_part(path, lambda: pl.read_parquet_schema(path))))
+
+
+def _read_part(path: Path, columns: list[str] | None = None) -> pl.DataFrame:
+    frame = _part(path, lambda: pl.read_parquet(path, columns=columns))
+    return frame if columns is not None else _keyed(path, frame)
+
+
+def _part(path: Path, read: Any) -> Any:
+    """``read()`` of one part file; a damaged one (cut short, flipped bytes, not Parquet) is
+    refused with the file named, not a traceback from the Parquet reader."""
+    try:
+        return read()
+    except Exception as exc:  # noqa: BLE001 - polars and the OS raise several kinds
+        raise ConfigError(f"{path}: not a readable results part ({type(exc).__name__}: {exc}); move it out of "
+                          "the results folder") from None
+
+
+def _keyed(path: Path, part: Any) -> Any:
+    """``part`` (a frame or a schema) when it holds the key columns; a Parquet file that is not
+    a results part is refused with the file named."""
+    missing = [c for c in KEY_COLUMNS if c not in (part.columns if isinstance(part, pl.DataFrame) else part)]
+    if missing:
+        raise ConfigError(f"{path}: not a results part (no {', '.join(missing)} column); move it out of the "
+                          "results folder")
+    return part
 
 
 def _read_pid(path: Path) -> int | None:
