@@ -585,3 +585,55 @@ def test_1_import_cache_never_writes_over_an_input_or_a_foreign_file(artifact: P
     prefill = tmp_path / "p.json"
     assert main(["import-cache", str(src), "--out", str(prefill)]) == 0
     assert main(["import-cache", str(src), "--out", str(prefill)]) == 0   # an earlier prefill is replaced
+
+
+def test_11_trace_writer_refuses_repeated_metadata_fields_and_unknown_call_plan_types(tmp_path: Path) -> None:
+    from tracefactory import make_info
+
+    from cachesim.trace.episode import FieldSpec
+    from cachesim.trace.writer import TraceWriter
+
+    info = make_info(metadata_fields=(FieldSpec("held", "int", 1), FieldSpec("held", "int", 1)))
+    with pytest.raises(TraceError, match=r"metadata field names are not unique: .*\['held', 'held'\]"):
+        with TraceWriter(tmp_path / "a.mcap", info) as w:
+            w.decision("alice", step=0, end_step=3, plan="p", plan_type="explore", metadata={"held": 0})
+    with pytest.raises(TraceError, match="plan type 'fly' is not in the episode's plan_types"):
+        with _writer(tmp_path / "b.mcap") as w:
+            w.llm_call("alice", step=0, latency_s=1.0, input_tokens=1, output_tokens=1, model="m", plan="p",
+                       plan_type="fly")
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- 12 (part). A FIFO named *.mcap is refused, not waited on ---------------------------------
+
+def test_12_a_fifo_named_mcap_is_refused_without_blocking(small: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    fifo = small.parent / "pipe.mcap"
+    os.mkfifo(fifo)
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    for command in (["validate", str(small.parent)], ["info", str(fifo)], ["replay", str(fifo), "--strategy", "sync"]):
+        done = subprocess.run([sys.executable, "-m", "cachesim.cli", *command], capture_output=True, text=True,
+                              timeout=120, env=env)
+        assert done.returncode != 0 and "not a regular file" in done.stdout + done.stderr, command
+
+
+# -- 13 (part). A damaged or foreign part in a results folder is named, not a traceback --------
+
+@pytest.mark.parametrize("content", [b"PAR1 torn", "foreign"])
+def test_13_a_damaged_or_foreign_part_is_named(tmp_path: Path, content: bytes | str) -> None:
+    from cachesim.errors import ConfigError
+    from cachesim.sweep import ResultStore
+
+    store = ResultStore(tmp_path)
+    store.write(pl.DataFrame({"trial_id": ["a"], "episode": [0], "x": [1.0]}))
+    bad = tmp_path / "part-00000009-bad.parquet"
+    if content == "foreign":
+        pl.DataFrame({"y": [1]}).write_parquet(bad)
+    else:
+        bad.write_bytes(content)
+    for read in (ResultStore(tmp_path).done, ResultStore(tmp_path).read, ResultStore(tmp_path).schema):
+        with pytest.raises(ConfigError, match=rf"{bad.name}: not a (readable )?results part"):
+            read()
