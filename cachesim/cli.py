@@ -19,6 +19,8 @@ from cachesim.version import __version__
 
 EXIT_BROKEN_PIPE = 141
 """Exit status when standard output is closed before a command has printed everything."""
+EXIT_INTERRUPTED = 130
+"""Exit status after Ctrl-C: that of a process killed by SIGINT (128 + 2)."""
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
@@ -90,6 +92,15 @@ def _run(args: argparse.Namespace) -> int:
         except (OSError, ValueError):
             pass
         return EXIT_BROKEN_PIPE
+    except OSError as exc:
+        # A place the system refuses (a read-only folder, a full disk, a folder where a file is
+        # wanted): say which and why, as for any other bad input.
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"cachesim {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"cachesim {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

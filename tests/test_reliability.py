@@ -637,3 +637,31 @@ def test_13_a_damaged_or_foreign_part_is_named(tmp_path: Path, content: bytes | 
     for read in (ResultStore(tmp_path).done, ResultStore(tmp_path).read, ResultStore(tmp_path).schema):
         with pytest.raises(ConfigError, match=rf"{bad.name}: not a (readable )?results part"):
             read()
+
+
+def test_13_os_errors_and_ctrl_c_exit_with_a_message_not_a_traceback(tmp_path: Path, capsys) -> None:
+    import argparse
+
+    from cachesim import cli
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder\n")
+    code = cli.main(["synth", "--benchmark", "tdw-mat", "--episodes", "1", "--out", str(blocker / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and f"cachesim synth: error: {blocker}" in err and "Traceback" not in err
+
+    def interrupted(args: argparse.Namespace) -> int:
+        raise KeyboardInterrupt
+
+    assert cli._run(argparse.Namespace(command="sweep", func=interrupted)) == cli.EXIT_INTERRUPTED == 130
+    assert capsys.readouterr().err == "cachesim sweep: interrupted\n"
+
+
+def test_13_sweep_workers_leave_ctrl_c_to_the_main_process() -> None:
+    import subprocess
+    import sys
+
+    code = ("import os, signal\nfrom cachesim.sweep.executors import _ignore_sigint\n_ignore_sigint()\n"
+            "os.kill(os.getpid(), signal.SIGINT)\nprint('still running')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.strip() == "still running"

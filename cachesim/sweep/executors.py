@@ -20,6 +20,7 @@ import dataclasses
 import logging
 import multiprocessing
 import os
+import signal
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Protocol
@@ -82,6 +83,12 @@ def prestart(executor: str = "local", workers: int | None = None) -> None:
     forkserver.ensure_running()
 
 
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the main process, which stops the sweep (its finished parts kept)
+    and reports it once, instead of every process printing its own traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class LocalExecutor:
     name = "local"
 
@@ -96,7 +103,8 @@ class LocalExecutor:
             finally:
                 CACHE.clear()
             return
-        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=_context())
+        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=_context(),
+                                   initializer=_ignore_sigint)
         futures: list[Future[TaskResult]] = [pool.submit(run_task, t) for t in tasks]
         pending = set(futures)
         try:
