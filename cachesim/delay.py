@@ -195,6 +195,11 @@ class EmpiricalDelay(_Builtin):
         return model_ratio(model, data.planner_model, "latency", data.family), 0.0, 0.0
 
 
+MAX_QUEUE = 100_000
+"""The most ``slots`` (and ``rpm``) a queue may have: the kernel keeps one entry per slot (and per
+request start within a minute), and beyond an episode's agents more change nothing."""
+
+
 @DELAYS.register("queue")
 @dataclass(frozen=True)
 class QueueDelay:
@@ -211,10 +216,10 @@ class QueueDelay:
     def __post_init__(self) -> None:
         if self.slots is None and self.rpm is None:
             raise ConfigError("queue delay: give slots=K and/or rpm=R (requests per minute)")
-        if self.slots is not None and self.slots < 1:
-            raise ConfigError(f"queue delay: slots must be >= 1; got {self.slots!r}")
-        if self.rpm is not None and not self.rpm > 0:
-            raise ConfigError(f"queue delay: rpm must be > 0; got {self.rpm!r}")
+        if self.slots is not None and not 1 <= self.slots <= MAX_QUEUE:
+            raise ConfigError(f"queue delay: slots must be between 1 and {MAX_QUEUE}; got {self.slots!r}")
+        if self.rpm is not None and not 0 < self.rpm <= MAX_QUEUE:
+            raise ConfigError(f"queue delay: rpm must be > 0 and at most {MAX_QUEUE}; got {self.rpm!r}")
         if self.rpm is not None and math.floor(self.rpm) < 1:
             raise ConfigError(f"queue delay: rpm={self.rpm!r} admits no request in a minute")
         if parse_spec(self.base)[0] == "queue":

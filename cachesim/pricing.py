@@ -60,11 +60,16 @@ class PriceTable:
         return {name: list(pair) for name, pair in sorted(self.prices.items())}
 
 
+MAX_PRICE = 1e6
+"""USD per 1M tokens a price may reach (a typo's bound: today's prices are below 100)."""
+
+
 def _check_pair(name: Any, pair: Any) -> tuple[float, float]:
     try:
         p_in, p_out = (float(x) for x in pair)
     except (TypeError, ValueError):
         raise ConfigError(f"price of {name!r} must be a pair [in_per_m, out_per_m]; got {pair!r}") from None
-    if p_in < 0 or p_out < 0:
-        raise ConfigError(f"price of {name!r} must be >= 0; got {pair!r}")
+    if not (0 <= p_in <= MAX_PRICE and 0 <= p_out <= MAX_PRICE):   # NaN fails every comparison
+        raise ConfigError(f"price of {name!r} must be finite, >= 0 and at most {MAX_PRICE:g} USD per 1M tokens; "
+                          f"got {pair!r}")
     return (p_in, p_out)

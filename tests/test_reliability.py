@@ -24,6 +24,8 @@ from cachesim.errors import REQUIRE_CRC_ENV, TraceError, UncheckedTraceWarning
 from cachesim.trace.records import MAGIC, read_contents
 from cachesim.trace.summary import summarize
 
+BUNDLED_MAT = Path(__file__).resolve().parents[1] / "traces" / "tdw-mat" / "gpt-5"
+
 _FOOTER = 1 + 8 + 8 + 8 + 4
 
 
@@ -665,3 +667,19 @@ def test_13_sweep_workers_leave_ctrl_c_to_the_main_process() -> None:
             "os.kill(os.getpid(), signal.SIGINT)\nprint('still running')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "still running"
+
+
+@pytest.mark.parametrize("delay, message", [
+    ("queue:base=recorded,slots=1000000000000000000000", "slots must be between 1 and 100000"),
+    ("queue:base=recorded,rpm=1e12", "rpm must be > 0 and at most 100000"),
+])
+def test_13_queue_sizes_are_bounded(delay: str, message: str, capsys) -> None:
+    assert main(["replay", str(BUNDLED_MAT), "--strategy", "sync", "--delay", delay]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_13_a_nan_price_is_refused(tmp_path: Path, capsys) -> None:
+    prices = tmp_path / "p.json"
+    prices.write_text('{"gpt-5": [NaN, 1]}')
+    assert main(["replay", str(BUNDLED_MAT), "--strategy", "sync", "--prices", str(prices)]) == 2
+    assert "price of 'gpt-5' must be finite" in capsys.readouterr().err
