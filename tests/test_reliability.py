@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from tracefactory import write_small
 
 from cachesim.cli import EXIT_BROKEN_PIPE, main
-from cachesim.errors import REQUIRE_CRC_ENV, TraceError, UncheckedTraceWarning
+from cachesim.errors import REQUIRE_CRC_ENV, ConfigError, TraceError, UncheckedTraceWarning
 from cachesim.trace.records import MAGIC, read_contents
 from cachesim.trace.summary import summarize
 
@@ -683,3 +683,23 @@ def test_13_a_nan_price_is_refused(tmp_path: Path, capsys) -> None:
     prices.write_text('{"gpt-5": [NaN, 1]}')
     assert main(["replay", str(BUNDLED_MAT), "--strategy", "sync", "--prices", str(prices)]) == 2
     assert "price of 'gpt-5' must be finite" in capsys.readouterr().err
+
+
+def test_12_a_sweep_counts_its_trials_before_building_them(tmp_path: Path) -> None:
+    from cachesim.sweep import plan_from_dict
+    from cachesim.sweep.config import MAX_TRIALS
+
+    corpus = {"name": "mat", "traces": str(BUNDLED_MAT / "*.mcap")}
+    grid = {"name": "agenticcache", "period_factor": {"start": 0.5, "stop": 5.0, "num": 1000},
+            "chain_max": {"start": 1, "stop": 1000, "step": 1}}
+    with pytest.raises(ConfigError, match=r"strategy\[\d\]: 1,000,000 combinations .* more than sweep.max_trials"):
+        plan_from_dict({"corpus": [corpus], "strategy": [grid], "sweep": {"max_trials": 999_999}})
+    wide = {"corpus": [corpus], "strategy": [{"name": "sync"}],
+            "delay": [{"name": "recorded", "scale": {"start": 0.5, "stop": 2.0, "num": 1000}}],
+            "sweep": {"seeds": {"start": 0, "stop": 1999, "step": 1}}}
+    with pytest.raises(ConfigError, match=f"the sweep has 2,000,000 trials .* more than sweep.max_trials = {MAX_TRIALS:,}"):
+        plan_from_dict(wide)
+    small = plan_from_dict({**wide, "sweep": {"seeds": [0, 1], "max_trials": 2000}})
+    assert len(small.trials) == 2000
+    with pytest.raises(ConfigError, match=r"stop: expected a finite number; got inf"):
+        plan_from_dict({**wide, "sweep": {"seeds": {"start": 0, "stop": float("inf"), "step": 1}}})

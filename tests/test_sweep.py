@@ -134,7 +134,7 @@ def test_ranges() -> None:
     assert range_values({"start": 0, "stop": 1, "num": 3}, "k") == [0.0, 0.5, 1.0]
     with pytest.raises(ConfigError, match=r"k: a range needs exactly one of 'step' and 'num'"):
         range_values({"start": 0, "stop": 1}, "k")
-    with pytest.raises(ConfigError, match=r"k.step: expected a number > 0; got 0"):
+    with pytest.raises(ConfigError, match=r"k.step: expected a finite number > 0; got 0"):
         range_values({"start": 0, "stop": 1, "step": 0}, "k")
     with pytest.raises(ConfigError, match=r"k: unknown range key\(s\) stpo"):
         range_values({"start": 0, "stpo": 1, "num": 2}, "k")
@@ -154,7 +154,7 @@ BAD = [
     (lambda d: d.update(engine={"blocking": "all"}), "engine.blocking = \"all\": engine: blocking must be one of"),
     (lambda d: d.update(engine={"record_events": True}),
      "engine.record_events: unknown option of engine (valid: blocking, max_events, skip_unproductive, undo_steps)"),
-    (lambda d: d.update(delay={"name": "queue", "base": "lognormal", "slots": [2, 0]}), "delay.slots = 0: queue delay: slots must be >= 1"),
+    (lambda d: d.update(delay={"name": "queue", "base": "lognormal", "slots": [2, 0]}), "delay.slots = 0: queue delay: slots must be between 1 and 100000"),
     (lambda d: d.update(delay={"name": "queue", "base": ["lognormal", "queue"], "slots": 2}),
      "delay.base = \"queue\": queue delay: base must not itself be a queue"),
     (lambda d: d.update(delay={"name": "queue", "base": "lognormal"}), "delay (base=lognormal): queue delay: give slots=K"),

@@ -45,6 +45,7 @@ import glob as globlib
 import hashlib
 import itertools
 import json
+import math
 import os
 import tomllib
 from collections.abc import Iterator, Mapping
@@ -69,7 +70,10 @@ from cachesim.version import __version__
 from cachesim.warmstart import resolve_warm_start
 
 TOP_KEYS = ("sweep", "corpus", "strategy", "delay", "engine")
-SWEEP_KEYS = ("name", "seeds", "target_model", "stream")
+SWEEP_KEYS = ("name", "seeds", "target_model", "stream", "max_trials")
+MAX_TRIALS = 1_000_000
+"""The most trials a sweep plans unless its ``[sweep] max_trials`` says more: counted before any is
+built (planning 200,000 took 35 s and 1 GB; a grid of 24 million never finished)."""
 CORPUS_KEYS = ("name", "traces", "prefill", "each")
 ENGINE_FIXED = {"record_events": False}
 """Engine fields a sweep sets itself: it keeps per-episode metrics, never event logs."""
@@ -194,6 +198,10 @@ class _Builder:
         sweep = _table(doc.get("sweep", {}), "sweep")
         _check_keys(sweep, SWEEP_KEYS, "[sweep]")
         name = sweep.get("name", self.default_name)
+        limit = sweep.get("max_trials", MAX_TRIALS)
+        if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+            raise ConfigError(f"sweep.max_trials: expected an integer >= 1; got {limit!r}")
+        self.limit = limit
         if not isinstance(name, str) or not name:
             raise ConfigError(f"sweep.name: expected a non-empty string; got {name!r}")
         seeds = [self._seed(v) for v in axis(sweep.get("seeds", 0), "sweep.seeds")]
@@ -216,6 +224,14 @@ class _Builder:
         strategies = [self._strategy(t, k) for k, t in _tables(doc["strategy"], "strategy")]
         delays = [self._plugin("delay", DELAYS, t, k) for k, t in _tables(doc.get("delay", {"name": "recorded"}), "delay")]
         engines = self._engines(_table(doc.get("engine", {}), "engine"))
+
+        per_corpus = (len(seeds) * len(models) * len(engines) * sum(len(d.combos) for d in delays)
+                      * sum(len(k.combos) * (sum(len(w) * len(pk.combos) for pk, w in pols) if pols else 1)
+                            for k, pols in strategies))
+        if per_corpus * len(corpora) > self.limit:
+            raise ConfigError(f"the sweep has {per_corpus * len(corpora):,} trials ({len(corpora)} corpora x "
+                              f"{per_corpus:,}), more than sweep.max_trials = {self.limit:,}; narrow its grids, "
+                              "or raise [sweep] max_trials if you mean it")
 
         warm_starts: dict[tuple[str, int], WarmStart] = {}
         prices = _json(PriceTable.default().to_json())
@@ -357,7 +373,7 @@ class _Builder:
             return cfg
 
         items = [(k, v) for k, v in table.items() if k != "name" and k not in skip]
-        return _Knobs(kind, key, name, cls, _combos(field_hints(cls), items, key, what, make))
+        return _Knobs(kind, key, name, cls, _combos(field_hints(cls), items, key, what, make, self.limit))
 
     def _strategy(self, table: dict[str, Any], key: str) -> tuple[_Knobs, list[tuple[_Knobs, list[bool | None]]]]:
         knobs = self._plugin("strategy", STRATEGIES, table, key, skip=("policy",))
@@ -402,7 +418,7 @@ class _Builder:
     def _engines(self, table: dict[str, Any]) -> list[EngineConfig]:
         hints = {k: v for k, v in field_hints(EngineConfig).items() if k not in ENGINE_FIXED}
         combos = _combos(hints, list(table.items()), "engine", "engine",
-                         lambda params: make_config(EngineConfig, {**params, **ENGINE_FIXED}, what="engine"))
+                         lambda params: make_config(EngineConfig, {**params, **ENGINE_FIXED}, what="engine"), self.limit)
         return [cfg for _, cfg in combos]
 
 
@@ -547,8 +563,9 @@ def _fingerprint(paths: list[str]) -> tuple[str, int, tuple[str, ...]]:
 
 
 def _combos(hints: Mapping[str, Any], items: list[tuple[str, Any]], key: str, what: str,
-            make: Any) -> list[tuple[dict[str, str], Any]]:
-    """Every combination of one table's knob values, built with ``make(params)``.
+            make: Any, limit: int = MAX_TRIALS) -> list[tuple[dict[str, str], Any]]:
+    """Every combination of one table's knob values, built with ``make(params)`` (refused, before
+    any is built, when there are more than ``limit``).
 
     A value is blamed on its own key (``strategy[1].updates = 3``) when it fails both with the
     other knobs at their first values and alone (and not only for want of another knob, as a
@@ -559,6 +576,10 @@ def _combos(hints: Mapping[str, Any], items: list[tuple[str, Any]], key: str, wh
             raise ConfigError(f"{key}.{k}: unknown option of {what} (valid: {', '.join(sorted(hints)) or 'none'})")
         vals = axis(raw, f"{key}.{k}", tuple_field=is_tuple_hint(hints[k]))
         axes.append((k, [(v, spec_value(v, f"{key}.{k}")) for v in vals]))
+    n = math.prod(len(vals) for _, vals in axes)
+    if n > limit:
+        raise ConfigError(f"{key}: {n:,} combinations of its options, more than sweep.max_trials = {limit:,}; "
+                          "narrow its grids, or raise [sweep] max_trials if you mean it")
     base = {k: vals[0][1] for k, vals in axes}
     table_err = _error(make, base)
     for k, vals in axes:

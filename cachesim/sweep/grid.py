@@ -66,8 +66,8 @@ def range_values(table: dict[str, Any], key: str) -> list[int | float]:
     for k in ("start", "stop"):
         if k not in table:
             raise ConfigError(f"{key}: a range needs {k!r}; got {table!r}")
-        if isinstance(table[k], bool) or not isinstance(table[k], int | float):
-            raise ConfigError(f"{key}.{k}: expected a number; got {table[k]!r}")
+        if isinstance(table[k], bool) or not isinstance(table[k], int | float) or not math.isfinite(table[k]):
+            raise ConfigError(f"{key}.{k}: expected a finite number; got {table[k]!r}")
     start, stop = table["start"], table["stop"]
     if ("step" in table) == ("num" in table):
         raise ConfigError(f"{key}: a range needs exactly one of 'step' and 'num'; got {table!r}")
@@ -75,8 +75,8 @@ def range_values(table: dict[str, Any], key: str) -> list[int | float]:
         if "log" in table:
             raise ConfigError(f"{key}: 'log' goes with 'num', not 'step'")
         step = table["step"]
-        if isinstance(step, bool) or not isinstance(step, int | float) or not step > 0:
-            raise ConfigError(f"{key}.step: expected a number > 0; got {step!r}")
+        if isinstance(step, bool) or not isinstance(step, int | float) or not 0 < step < math.inf:
+            raise ConfigError(f"{key}.step: expected a finite number > 0; got {step!r}")
         if stop < start:
             raise ConfigError(f"{key}: stop ({stop!r}) is below start ({start!r})")
         n = math.floor((stop - start) / step + 1e-9) + 1
