@@ -703,3 +703,51 @@ def test_12_a_sweep_counts_its_trials_before_building_them(tmp_path: Path) -> No
     assert len(small.trials) == 2000
     with pytest.raises(ConfigError, match=r"stop: expected a finite number; got inf"):
         plan_from_dict({**wide, "sweep": {"seeds": {"start": 0, "stop": float("inf"), "step": 1}}})
+
+
+def test_12_pool_workers_exit_when_the_sweeps_main_process_is_killed(tmp_path: Path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pid_file = tmp_path / "worker.pid"
+    code = f"""
+import os, time
+from concurrent.futures import ProcessPoolExecutor
+from cachesim.sweep.executors import _context, _worker_init
+
+def task(path):
+    open(path, "w").write(str(os.getpid()))
+    time.sleep(600)
+
+if __name__ == "__main__":
+    pool = ProcessPoolExecutor(1, mp_context=_context(), initializer=_worker_init, initargs=(os.getpid(),))
+    pool.submit(task, {str(pid_file)!r})
+    time.sleep(600)
+"""
+    script = tmp_path / "main.py"
+    script.write_text(code)
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    main_proc = subprocess.Popen([sys.executable, str(script)], env=env)
+    try:
+        deadline = time.monotonic() + 120
+        while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        worker = int(pid_file.read_text())
+        main_proc.send_signal(signal.SIGKILL)
+        main_proc.wait(timeout=30)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            try:
+                os.kill(worker, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.2)
+        else:
+            os.kill(worker, signal.SIGKILL)
+            pytest.fail("the worker outlived the killed main process by 30 s")
+    finally:
+        if main_proc.poll() is None:
+            main_proc.kill()

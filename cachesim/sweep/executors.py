@@ -21,6 +21,8 @@ import logging
 import multiprocessing
 import os
 import signal
+import threading
+import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Protocol
@@ -89,6 +91,29 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _worker_init(main_pid: int) -> None:
+    """A pool worker: Ctrl-C left to the main process (:func:`_ignore_sigint`), and an exit as
+    soon as the main process is gone, so that a sweep killed with SIGKILL leaves no worker
+    running (they belong to the pool's server process, not to the main one)."""
+    _ignore_sigint()
+
+    def watch() -> None:
+        while True:
+            time.sleep(WATCH_S)
+            try:
+                os.kill(main_pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:
+                pass
+
+    threading.Thread(target=watch, name="cachesim-main-watch", daemon=True).start()
+
+
+WATCH_S = 1.0
+"""How often a pool worker checks that the sweep's main process is still alive, in seconds."""
+
+
 class LocalExecutor:
     name = "local"
 
@@ -104,7 +129,7 @@ class LocalExecutor:
                 CACHE.clear()
             return
         pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=_context(),
-                                   initializer=_ignore_sigint)
+                                   initializer=_worker_init, initargs=(os.getpid(),))
         futures: list[Future[TaskResult]] = [pool.submit(run_task, t) for t in tasks]
         pending = set(futures)
         try:
