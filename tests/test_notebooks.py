@@ -9,7 +9,6 @@ starts it with the running interpreter), with ``notebooks/`` as its working dire
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 import pytest
@@ -19,7 +18,8 @@ NOTEBOOKS = REPO / "notebooks"
 NAMES = sorted(p.name for p in NOTEBOOKS.glob("*.ipynb"))
 NEEDS: dict[str, tuple[str, ...]] = {"babyai.ipynb": ("minigrid",)}
 """Optional extras a notebook records with (skipped without them locally, required under CI)."""
-TIMEOUT_S = 60
+TIMEOUT_S = 600
+"""Per cell: a guard against a hung kernel, not a speed goal (speed belongs in ``make bench``)."""
 
 
 def _require(module: str):
@@ -110,12 +110,9 @@ def test_notebook_runs(name: str, traces: Path, tmp_path: Path, monkeypatch: pyt
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     client = nbclient.NotebookClient(nb, timeout=TIMEOUT_S, kernel_name="python3",
                                      resources={"metadata": {"path": str(NOTEBOOKS)}})
-    start = time.perf_counter()
     client.execute()
-    elapsed = time.perf_counter() - start
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors, f"{name}: {errors[0]['ename']}: {errors[0]['evalue']}"
-    assert elapsed < TIMEOUT_S, f"{name} took {elapsed:.1f} s (limit {TIMEOUT_S} s)"
     cut = [name for c in nb.cells if c.cell_type == "code" for o in c.outputs
            if o.output_type == "execute_result" and _is_cut_table(o.get("data", {}))]
     assert not cut, f"{name}: a displayed table is cut (call analysis.output.whole_tables() first)"
