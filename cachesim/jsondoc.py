@@ -19,6 +19,17 @@ from cachesim.errors import CacheFileError
 _WS = re.compile(r"[ \t\n\r]*")
 
 
+def load_json(text: str, path: str) -> Any:
+    """``json.loads`` whose every refusal is a :class:`CacheFileError` naming the file (and the
+    line, for a syntax error): nesting past the parser's depth and integers of 4,300+ digits too."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise CacheFileError(path, exc.lineno, f"invalid JSON: {exc.msg} (column {exc.colno})") from None
+    except (RecursionError, ValueError) as exc:
+        raise CacheFileError(path, None, f"JSON the reader refuses: {str(exc).split(';')[0]}") from None
+
+
 class Problems:
     """Consistency problems of one file: raised as :class:`CacheFileError` when ``strict``,
     otherwise collected as warning texts (the same "path: line N: what" form)."""

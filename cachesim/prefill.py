@@ -33,7 +33,7 @@ from typing import Any
 from cachesim.cachefiles.model import TransitionTable
 from cachesim.errors import CacheFileError, ConfigError
 from cachesim.fileio import write_text_atomic
-from cachesim.jsondoc import JsonDoc, type_name
+from cachesim.jsondoc import JsonDoc, load_json, type_name
 
 SCHEMA_VERSION = 1
 KIND = "cachesim-prefill"
@@ -316,10 +316,7 @@ class Prefill:
             raise CacheFileError(p, raw.count(b"\n", 0, exc.start) + 1, "not UTF-8 text") from None
         if not text.strip():
             raise CacheFileError(p, None, "empty file; expected a prefill JSON object")
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise CacheFileError(p, exc.lineno, f"invalid JSON: {exc.msg} (column {exc.colno})") from None
+        data = load_json(text, p)
         return _from_doc(JsonDoc(p, text, data))
 
     @classmethod

@@ -751,3 +751,21 @@ if __name__ == "__main__":
     finally:
         if main_proc.poll() is None:
             main_proc.kill()
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[" * 5000 + "]" * 5000, "JSON the reader refuses: maximum recursion depth exceeded"),
+    ('{"bigrams": {}, "selection_rates": {"a": {"chosen": ' + "9" * 5000 + ', "total": 1, "rate": 1}}}',
+     "JSON the reader refuses: Exceeds the limit (4300 digits)"),
+])
+def test_13_json_the_parser_refuses_is_an_error_naming_the_file(text: str, message: str, tmp_path: Path,
+                                                                 capsys) -> None:
+    from cachesim.prefill import Prefill
+
+    f = tmp_path / "cache.json"
+    f.write_text(text)
+    assert main(["import-cache", str(f)]) == 2
+    assert f"error: {f}: {message}" in capsys.readouterr().err
+    with pytest.raises(Exception, match=re.escape(message)) as info:
+        Prefill.load(f)
+    assert type(info.value).__name__ == "CacheFileError"

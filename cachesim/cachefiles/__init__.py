@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 import os
 import re
 
@@ -38,7 +37,7 @@ from cachesim.cachefiles.model import (
 from cachesim.cachefiles.reports import looks_like_report, parse_report
 from cachesim.cachefiles.tdw_text import parse_tdw_text
 from cachesim.errors import CacheFileError
-from cachesim.jsondoc import JsonDoc, type_name
+from cachesim.jsondoc import JsonDoc, load_json, type_name
 
 __all__ = [
     "FORMATS",
@@ -121,10 +120,7 @@ def parse_cache_text(text: str, path: str = "<text>", *, strict: bool = True) ->
 
 
 def _parse_json(text: str, path: str, strict: bool) -> TransitionTable:
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise CacheFileError(path, exc.lineno, f"invalid JSON: {exc.msg} (column {exc.colno})") from None
+    data = load_json(text, path)
     doc = JsonDoc(path, text, data)
     if not isinstance(data, dict):
         raise doc.error((), f"JSON top level is {type_name(data)}; {_EXPECTED}")
