@@ -362,14 +362,20 @@ class _Check:
         return v
 
     def int_(self, v: Any, where: tuple[str | int, ...], what: str) -> int:
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise self.doc.error(where, f"{what} must be an integer >= 0; got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_COUNT:
+            raise self.doc.error(where, f"{what} must be an integer between 0 and {MAX_COUNT:g}; got {v!r}")
         return v
 
     def num(self, v: Any, where: tuple[str | int, ...], what: str) -> Number:
-        if isinstance(v, bool) or not isinstance(v, int | float) or v != v:
-            raise self.doc.error(where, f"{what} must be a number; got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, int | float) or not -MAX_VALUE <= v <= MAX_VALUE:
+            raise self.doc.error(where, f"{what} must be a number between -2**62 and 2**62; got {v!r}")
         return v
+
+
+MAX_COUNT = 10 ** 12
+"""The largest count a prefill may hold: the replay's 64-bit sums over every entry stay exact."""
+MAX_VALUE = 2 ** 62
+"""The largest magnitude of a range bound (metadata values are 64-bit integers in the replay)."""
 
 
 def _from_doc(doc: JsonDoc) -> Prefill:

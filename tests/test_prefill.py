@@ -133,8 +133,8 @@ def _broken(tmp_path: Path, edit: object) -> Path:
     [
         (lambda o: o.update(schema_version=2), r"line 2: /schema_version: schema_version 2 is not supported"),
         (lambda o: o.update(kind="other"), r"line 3: /kind: kind must be 'cachesim-prefill'"),
-        (lambda o: o["entries"][0].update(count=-1), r"line 9: /entries/0/count: count must be an integer >= 0; got -1"),
-        (lambda o: o["entries"][0].update(count="3"), r"/entries/0/count: count must be an integer >= 0; got '3'"),
+        (lambda o: o["entries"][0].update(count=-1), r"line 9: /entries/0/count: count must be an integer between 0 and 1e\+12; got -1"),
+        (lambda o: o["entries"][0].update(count="3"), r"/entries/0/count: count must be an integer between 0 and 1e\+12; got '3'"),
         (lambda o: o["entries"][0]["ranges"].update(step=[5, 1]), r"line 11: /entries/0/ranges/step: range of 'step' has min 5 > max 1"),
         (lambda o: o["entries"][0]["ranges"].update(step=[5]), r"/entries/0/ranges/step: range of 'step' must be \[min, max\]"),
         (lambda o: o["entries"][0].update(colour="red"), r"/entries/0/colour: unknown key 'colour' in entry 0"),

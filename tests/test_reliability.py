@@ -769,3 +769,21 @@ def test_13_json_the_parser_refuses_is_an_error_naming_the_file(text: str, messa
     with pytest.raises(Exception, match=re.escape(message)) as info:
         Prefill.load(f)
     assert type(info.value).__name__ == "CacheFileError"
+
+
+def test_13_a_prefill_count_of_2_to_the_64_is_refused_not_a_crash(artifact: Path, tmp_path: Path, capsys) -> None:
+    from cachesim.prefill import Prefill
+
+    table = artifact / "tdw-cook" / "cook_cache_data.json"
+    good = tmp_path / "pf.json"
+    assert main(["import-cache", str(table), "--out", str(good)]) == 0
+    doc = json.loads(good.read_text())
+    doc["entries"][0]["count"] = 2 ** 64
+    bad = tmp_path / "pf64.json"
+    bad.write_text(json.dumps(doc))
+    capsys.readouterr()
+    assert main(["replay", str(BUNDLED_MAT.parent.parent / "tdw-cook" / "gpt-5"), "--strategy", "agenticcache",
+                 "--prefill", str(bad)]) == 2
+    assert "/entries/0/count: count must be an integer between 0 and 1e+12" in capsys.readouterr().err
+    with pytest.raises(Exception, match="count must be an integer between 0 and 1e"):
+        Prefill.load(bad)
