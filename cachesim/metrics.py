@@ -29,6 +29,7 @@ polars frames are built only when read.
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 from collections.abc import Sequence
 from functools import cached_property
 from typing import Any
@@ -71,22 +72,49 @@ def _check_counters(c: np.ndarray, ep_of: np.ndarray, results: Sequence[JobResul
                           f"({int(c[row, col])}); the trace or the delay model's parameters are out of range")
 
 
+_ENDS = [int(S.END_US), int(S.END_STEP)]
+_K = SimpleNamespace(**{m.name: int(m) for m in C})
+"""The counters' columns as plain ints (indexing with them is cheaper than with the enum)."""
+
+
+def _static(data: Any) -> tuple:
+    """What the metrics read of an episode, whatever was replayed: agents, reference decisions
+    per agent, the success rule's inputs and the trace's own score (kept with the episode)."""
+    hit = data._views.get("metrics")
+    if hit is None:
+        info = data.info
+        hit = data._views["metrics"] = (
+            data.n_agents, np.asarray(data.agent_hi, dtype=np.int64) - np.asarray(data.agent_lo, dtype=np.int64),
+            bool(data.fraction_success), info.subgoals_total, data.subgoals_ref, bool(data.reaches_goal),
+            float(info.score))
+    return hit
+
+
 class Metrics:
     """The metrics of one configuration over a list of episodes (one :class:`JobResult` each,
     in episode order): ``agent`` columns (one row per episode and agent), ``episode`` columns,
     and ``totals``."""
 
     def __init__(self, results: Sequence[JobResult], prices: PriceTable) -> None:
-        self.results = list(results)
-        n_ag = [r.c.shape[0] for r in self.results]
-        c = np.concatenate([r.c for r in self.results]) if self.results else np.zeros((0, len(C)), dtype=np.int64)
-        ep_of = np.repeat(np.arange(len(self.results)), n_ag)
+        self.results = rs = list(results)
+        n = len(rs)
+        statics = [_static(r.data) for r in rs]
+        n_ag = [st[0] for st in statics]
+        if n:
+            c = np.concatenate([r.c for r in rs])
+            ends = np.stack([r.s for r in rs])[:, _ENDS]
+            ref_dec = np.concatenate([st[1] for st in statics])
+        else:
+            c = np.zeros((0, len(C)), dtype=np.int64)
+            ends = np.zeros((0, len(_ENDS)), dtype=np.int64)
+            ref_dec = np.zeros(0, dtype=np.int64)
+        ep_of = np.repeat(np.arange(n), n_ag)
         self.ep_of = ep_of
-        _check_counters(c, ep_of, self.results)
+        _check_counters(c, ep_of, rs)
         rate: dict[str, tuple[float, float]] = {}
         per_m: dict[tuple[str, str], tuple[float, float, float, float]] = {}
-        rates = np.zeros((len(self.results), 4), dtype=np.float64)
-        for i, r in enumerate(self.results):
+        rates = np.zeros((n, 4), dtype=np.float64)
+        for i, r in enumerate(rs):
             p = per_m.get(r.models)
             if p is None:
                 for name in r.models:
@@ -97,15 +125,16 @@ class Metrics:
         rates = rates[ep_of]
         cost = np.zeros(c.shape[0], dtype=np.float64)
         for m in range(2):
-            cost += (c[:, C.IN_TOK_TARGET + 2 * m] * rates[:, 2 * m] + c[:, C.OUT_TOK_TARGET + 2 * m] * rates[:, 2 * m + 1]) / 1e6
+            cost += (c[:, _K.IN_TOK_TARGET + 2 * m] * rates[:, 2 * m] + c[:, _K.OUT_TOK_TARGET + 2 * m] * rates[:, 2 * m + 1]) / 1e6
         self._c = c
         self._cost = cost
-        self._steps_ep = np.array([max(int(r.s[S.END_STEP]), 0) for r in self.results], dtype=np.int64)
-        self._eb = np.array([r.entry_bytes for r in self.results], dtype=np.int64)
-        self._ref_dec = np.concatenate([np.asarray(r.data.agent_hi) - np.asarray(r.data.agent_lo)
-                                        for r in self.results]) if self.results else np.zeros(0, dtype=np.int64)
+        self._ends = ends
+        self._steps_ep = np.maximum(ends[:, 1], 0)
+        self._eb = np.array([r.entry_bytes for r in rs], dtype=np.int64)
+        self._ref_dec = ref_dec
         self._n_ag = n_ag
-        self.totals = _aggregate(self._core(n_ag), len(self.results), self._sums)
+        self._statics = statics
+        self.totals = _aggregate(self._core(n_ag), n, self._sums)
 
     @cached_property
     def agent(self) -> dict[str, Any]:
@@ -124,8 +153,8 @@ class Metrics:
             "wait_s": c[:, C.WAIT_US] / US,
             "fallback_latency_s": _div(c[:, C.MISS_WAIT_US] / US, c[:, C.MISS]),
             "llm_calls": c[:, C.CALLS],
-            "input_tokens": c[:, C.IN_TOK_TARGET] + c[:, C.IN_TOK_DRAFT],
-            "output_tokens": c[:, C.OUT_TOK_TARGET] + c[:, C.OUT_TOK_DRAFT],
+            "input_tokens": c[:, _K.IN_TOK_TARGET] + c[:, _K.IN_TOK_DRAFT],
+            "output_tokens": c[:, _K.OUT_TOK_TARGET] + c[:, _K.OUT_TOK_DRAFT],
             "cost_usd": self._cost,
             "right_steps": c[:, C.RIGHT_STEPS],
             "wasted_steps": c[:, C.WRONG_STEPS],
@@ -152,47 +181,46 @@ class Metrics:
         starts = np.concatenate([[0], np.cumsum(n_ag)[:-1]]).astype(np.int64) if n else np.zeros(0, np.int64)
         if n:
             sc = np.add.reduceat(c, starts, axis=0)
-            fp = np.add.reduceat(np.stack([c[:, C.ENTRIES] * self._eb[ep_of], self._ref_dec], axis=1), starts, axis=0)
-            misses = c[:, C.MISS]
-            floats = np.add.reduceat(np.stack([self._cost, c[:, C.WAIT_US] / US,
-                                               _div(c[:, C.MISS_WAIT_US] / US, misses) * misses], axis=1),
+            fp = np.add.reduceat(np.stack([c[:, _K.ENTRIES] * self._eb[ep_of], self._ref_dec], axis=1), starts, axis=0)
+            misses = c[:, _K.MISS]
+            floats = np.add.reduceat(np.stack([self._cost, c[:, _K.WAIT_US] / US,
+                                               _div(c[:, _K.MISS_WAIT_US] / US, misses) * misses], axis=1),
                                      starts, axis=0)
         else:
             sc = np.zeros((0, len(C)), dtype=np.int64)
             fp = np.zeros((0, 2), dtype=np.int64)
             floats = np.zeros((0, 3))
         tot = sc.sum(axis=0).tolist()
-        end_step = [int(r.s[S.END_STEP]) for r in self.results]
-        sums = {"decisions": tot[C.DECISIONS], "hits": tot[C.RIGHT] + tot[C.WRONG], "right_hits": tot[C.RIGHT],
-                "wrong_hits": tot[C.WRONG], "misses": tot[C.MISS], "llm_calls": tot[C.CALLS],
-                "input_tokens": tot[C.IN_TOK_TARGET] + tot[C.IN_TOK_DRAFT],
-                "output_tokens": tot[C.OUT_TOK_TARGET] + tot[C.OUT_TOK_DRAFT], "right_steps": tot[C.RIGHT_STEPS],
-                "wasted_steps": tot[C.WRONG_STEPS], "subgoals": tot[C.SUBGOALS], "cache_entries": tot[C.ENTRIES],
+        end_us = self._ends[:, 0]
+        end_step = self._ends[:, 1].tolist()
+        sums = {"decisions": tot[_K.DECISIONS], "hits": tot[_K.RIGHT] + tot[_K.WRONG], "right_hits": tot[_K.RIGHT],
+                "wrong_hits": tot[_K.WRONG], "misses": tot[_K.MISS], "llm_calls": tot[_K.CALLS],
+                "input_tokens": tot[_K.IN_TOK_TARGET] + tot[_K.IN_TOK_DRAFT],
+                "output_tokens": tot[_K.OUT_TOK_TARGET] + tot[_K.OUT_TOK_DRAFT], "right_steps": tot[_K.RIGHT_STEPS],
+                "wasted_steps": tot[_K.WRONG_STEPS], "subgoals": tot[_K.SUBGOALS], "cache_entries": tot[_K.ENTRIES],
                 "footprint_bytes": int(fp[:, 0].sum()), "steps": sum(end_step)}
         for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
             sums[k] = tot[ci]
         self._sums = sums
-        rows_left = fp[:, 1] - sc[:, C.ROWS_DONE]
-        credited = sc[:, C.SUBGOALS]
+        rows_left = fp[:, 1] - sc[:, _K.ROWS_DONE]
+        credited = sc[:, _K.SUBGOALS]
         success = np.zeros(n, dtype=np.float64)
-        for i, r in enumerate(self.results):
-            d = r.data
-            info = d.info
-            if d.fraction_success:
-                success[i] = credited[i] / info.subgoals_total if info.subgoals_total else 0.0
+        for i, (cr, left, st) in enumerate(zip(credited.tolist(), rows_left.tolist(), self._statics, strict=True)):
+            _, _, fraction, total, ref, reaches, _ = st
+            if fraction:
+                success[i] = cr / total if total else 0.0
             else:
-                complete = credited[i] >= d.subgoals_ref and (d.subgoals_ref > 0 or rows_left[i] == 0)
-                success[i] = 1.0 if (d.reaches_goal and complete) else 0.0
-        end_us = np.array([r.s[S.END_US] for r in self.results], dtype=np.int64)
+                complete = cr >= ref and (ref > 0 or left == 0)
+                success[i] = 1.0 if (reaches and complete) else 0.0
         self._parts = (sc, fp, floats, end_us, end_step)
         core = {
             "success": success,
             "latency_s": end_us / US,
-            "reference_success": np.array([r.data.info.score for r in self.results], dtype=np.float64),
+            "reference_success": np.array([st[6] for st in self._statics], dtype=np.float64),
             "cost_usd": floats[:, 0],
             "wait_s": floats[:, 1],
-            "misses": sc[:, C.MISS],
-            "fallback_latency_s": _div(floats[:, 2], sc[:, C.MISS]),
+            "misses": sc[:, _K.MISS],
+            "fallback_latency_s": _div(floats[:, 2], sc[:, _K.MISS]),
         }
         self._core_cols = core
         return core

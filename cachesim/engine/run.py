@@ -200,6 +200,21 @@ class _PlanKey:
         return isinstance(other, _PlanKey) and self.h == other.h and self.t == other.t
 
 
+_KEYS: dict[_PlanKey, _PlanKey] = {}
+_KEYS_MAX = 1024
+
+
+def _canonical(key: _PlanKey) -> _PlanKey:
+    """The one key object equal to ``key``: an episode's prepared calls are then found by
+    identity, without comparing every lane's configs again on each episode."""
+    hit = _KEYS.get(key)
+    if hit is None:
+        if len(_KEYS) >= _KEYS_MAX:
+            _KEYS.pop(next(iter(_KEYS)))
+        hit = _KEYS[key] = key
+    return hit
+
+
 class LaneSet:
     """Lanes resolved once for all the episodes they replay (:func:`replay_lanes` takes one in
     place of a list of lanes): each lane's hook modules and structural keys, and the packed
@@ -208,7 +223,7 @@ class LaneSet:
     def __init__(self, lanes: Sequence[Lane], *, jit: bool | None = None) -> None:
         self.lanes = list(lanes)
         self.use_jit = jit if jit is not None else not jit_disabled()
-        self.key = _PlanKey(("plan", self.use_jit, tuple(_lane_key(ln) for ln in self.lanes)))
+        self.key = _canonical(_PlanKey(("plan", self.use_jit, tuple(_lane_key(ln) for ln in self.lanes))))
         self.static = [_static(ln, self.use_jit) for ln in self.lanes]
         classes: dict[Any, list[int]] = {}
         for i, (ln, st) in enumerate(zip(self.lanes, self.static, strict=True)):
