@@ -220,3 +220,23 @@ def test_coelas_put_first_runs_an_executable_type_before_any_lookup(tmp_path: Pa
     on, off = (replay(root, strategy=s, prefill=root / "train", delay="lognormal").totals
                for s in ("agenticcache", "agenticcache:first="))
     assert on["right_hits"] != off["right_hits"]
+
+
+def test_a_correction_lowers_the_wrong_entry_only_where_the_loop_does(tmp_path: Path) -> None:
+    # the seeded x -> z (count 1) runs wrong at step 10; the answer y corrects it at step 13.
+    # lower=drop (textbook, coela): x -> z falls to 0 and is dropped, the cache ends with
+    # None -> x and x -> y; lower=never (combo, coherent only ever add counts): x -> z stays
+    from cachesim.policies import Seed, WarmStart
+    from cachesim.strategies.agenticcache import LOOP_DEFAULTS, LOOP_KNOBS
+
+    ep = write_episode(tmp_path / "l.mcap", {"a": [("x", 10, {"held": 0}, 0, 1.0, 10, 1),
+                                                   ("y", 10, {"held": 0}, 1, 1.0, 10, 1)]})
+    warm = WarmStart(order=2, seeds=(Seed(None, (None,), "x", 5, {}), Seed(None, ("x",), "z", 1, {})))
+    got = {v: replay(ep, strategy=f"agenticcache:query_period=12,lower={v}", prefill=warm).totals
+           for v in ("drop", "never")}
+    assert got["drop"]["corrections"] == got["never"]["corrections"] == 1
+    assert got["drop"]["cache_entries_per_episode"] == 2 and got["never"]["cache_entries_per_episode"] == 3
+    assert replay(ep, strategy="agenticcache:query_period=12", prefill=warm).totals == got["drop"]
+    k = LOOP_KNOBS.index("lower")
+    assert {m: row[k] for m, row in LOOP_DEFAULTS.items()} == {
+        "textbook": "drop", "coela": "drop", "combo": "never", "coherent": "never"}

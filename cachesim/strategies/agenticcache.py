@@ -3,7 +3,7 @@
 How the agent's loop runs around the cache is the **loop model** (``loop``; default: the one
 the trace names, ``docs/model.md``, Loop models): ``textbook`` is the paper's text, ``coela``,
 ``combo`` and ``coherent`` the artifact's TDW-MAT, TDW-COOK/GAME and BEHAVIOR-1K agents
-(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for eight knobs, each of
+(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for nine knobs, each of
 which may be set on its own:
 
 * ``fallback``: after a lookup finds nothing, ``unfiltered`` looks again ignoring the state
@@ -41,6 +41,9 @@ which may be set on its own:
   answer lets its agent act at once (COHERENT sleeps until any result); ``every``: the agents
   wait until every one of those queries has answered, and then lose one step, the all-wait step
   COMBO still takes (``MECHANICS.md`` 2.5).
+* ``lower``: whether a correction lowers the entry of the plan that was running at the query:
+  ``drop`` (``C - 1``, dropped at 0; the paper's text and CoELA, which floors it at 1 instead)
+  or ``never`` (COMBO and COHERENT only ever add counts, ``MECHANICS.md`` 2.5, 3.5).
 
 ``first``: a plan type the cache runs before any lookup whenever it is executable at the pending
 decision and has not already run wrong for it (CoELA's "put first": ``put into container``,
@@ -58,7 +61,7 @@ When a background answer arrives:
 * confirmation: the answer is among the plans the agent executed since the query was issued;
   the policy raises the entry's ``C`` and the type's ``N_conf``;
 * correction: otherwise; the policy adds or raises the answer's entry and widens its ranges,
-  and lowers the entry of the plan that was running at the query. The answer runs (``apply``)
+  and lowers the entry of the plan that was running at the query (``lower="drop"``). The answer runs (``apply``)
   if the agent is still on the queried decision and not running it (textbook: only in place of
   a wrong plan), or, with ``stale="run"``, if it is executable at the agent's current decision;
 * an answer a waiting miss receives about its own decision is that miss's answer: inserted
@@ -149,6 +152,7 @@ APPLIES = ("replace", "next")
 REQUERIES = ("after_plan", "alternate", "always")
 ORACLES = ("none", "chains")
 ALL_WAITS = ("first", "every")
+LOWERS = ("drop", "never")
 MISS_BLOCK, MISS_RANDOM, MISS_WAIT = range(3)
 UPD_PERIODIC, UPD_BACK_TO_BACK = range(2)
 STALE_DROP, STALE_RUN = range(2)
@@ -156,21 +160,22 @@ APPLY_REPLACE, APPLY_NEXT = range(2)
 REQ_AFTER_PLAN, REQ_ALTERNATE, REQ_ALWAYS = range(3)
 ORACLE_NONE, ORACLE_CHAINS = range(2)
 ALLWAIT_FIRST, ALLWAIT_EVERY = range(2)
-LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery", "oracle", "all_wait")
+LOWER_DROP, LOWER_NEVER = range(2)
+LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery", "oracle", "all_wait", "lower")
 LOOP_DEFAULTS: dict[str, tuple[str, ...]] = {
-    "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan", "none", "first"),
-    "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan", "none", "first"),
-    "combo": ("none", "wait", "back_to_back", "run", "next", "alternate", "none", "every"),
-    "coherent": ("none", "wait", "back_to_back", "run", "next", "always", "chains", "first"),
+    "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan", "none", "first", "drop"),
+    "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan", "none", "first", "drop"),
+    "combo": ("none", "wait", "back_to_back", "run", "next", "alternate", "none", "every", "never"),
+    "coherent": ("none", "wait", "back_to_back", "run", "next", "always", "chains", "first", "never"),
 }
 """Each loop model's values of :data:`LOOP_KNOBS` (``docs/model.md``, Loop models)."""
-_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES, ORACLES, ALL_WAITS)
+_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES, ORACLES, ALL_WAITS, LOWERS)
 N_M = len(LOOP_KNOBS)
 (K_UPDATES, K_REPLACEMENT, K_PERIOD, K_CONFIRM_SUPP, K_CORRECT_SUPP, K_REUSE, K_EXECUTED_CTX,
  K_EXCLUDE, K_MODES) = range(9)
 """``ski[K_MODES + i]``: the value of ``LOOP_KNOBS[i]`` (-1: the episode's loop model's), then
 ``ski[K_MODES + N_M + N_M * m + i]``: loop model ``m``'s."""
-M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY, M_ORACLE, M_ALL_WAIT = range(8)
+M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY, M_ORACLE, M_ALL_WAIT, M_LOWER = range(9)
 K_CHAIN_MAX = K_MODES + N_M * (1 + len(LOOP_MODELS))
 F_PERIOD_FACTOR = 0
 ORACLE_Q = 3
@@ -220,6 +225,7 @@ class AgenticCacheStrategyConfig:
     requery: str = "loop"
     oracle: str = "loop"
     all_wait: str = "loop"
+    lower: str = "loop"
     chain_max: int = 5
     first: str = "loop"
 
@@ -567,7 +573,7 @@ def on_answer(j, q):
             ss.s[a, X_SUPPRESS] = 1
     else:
         if updates:
-            P_correct(j.ps, j.pd, j.pki, j.pkf, a, ctx, row, ans, running)
+            P_correct(j.ps, j.pd, j.pki, j.pkf, a, ctx, row, ans, running if ss.m[M_LOWER] == LOWER_DROP else -1)
         count(j, a, C.CORRECTIONS)
         if j.A[a, A.PENDING] == row:
             ss.s[a, X_CORRECTED_ROW] = row
