@@ -55,6 +55,10 @@ from cachesim.registry import Registry
 from cachesim.spec import parse_spec, resolve_config
 from cachesim.trace.schema import MAX_LATENCY_S
 
+REFCOUNTED = ("alloc",)
+"""The kernel functions here that allocate; the others compile without reference counting
+(:func:`cachesim.engine.link.refcounted`)."""
+
 DELAYS: Registry[type] = Registry("delay model")
 """Delay model name -> its config dataclass."""
 

@@ -48,7 +48,7 @@ def draw_buffers(seed: int, episode_id: str, n: int) -> tuple[np.ndarray, np.nda
     return U, Z
 
 
-@njit
+@njit(_nrt=False)
 def uniform(dr, stream):
     """The next uniform of ``stream`` (0.0 and ``need`` raised once the buffer is used up)."""
     i = dr.cur[stream]
@@ -59,7 +59,7 @@ def uniform(dr, stream):
     return dr.U[stream, i]
 
 
-@njit
+@njit(_nrt=False)
 def normal(dr):
     """The next standard normal of the ``delay`` stream."""
     i = dr.cur[C_NORMAL]

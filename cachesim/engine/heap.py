@@ -7,6 +7,10 @@ depends on the heap's internal layout.
 
 from __future__ import annotations
 
+REFCOUNTED = ()
+"""None of these functions allocates: all compile without reference counting
+(:func:`cachesim.engine.link.refcounted`)."""
+
 
 def less(H, i, j, nk):
     for c in range(nk):

@@ -63,6 +63,7 @@ from cachesim.engine.layout import (
     Q,
     S,
 )
+from cachesim.engine.borrow import register_borrowing
 from cachesim.engine.refs import EpRef
 from cachesim.episode_data import EP_BUDGET, EP_N_TYPES, EP_SPS, R
 
@@ -70,11 +71,15 @@ S_alloc = S_begin = S_on_decision = S_on_answer = S_on_timer = S_on_plan_end = N
 P_alloc = P_context = P_executed = P_predict = P_confirm = P_correct = P_insert = P_size = P_error = None
 D_alloc = D_sample = None
 
-JOB_FIELDS = ("S", "A", "C", "HS", "HW", "Q", "EX", "EV", "PL", "tmp", "ep", "eki", "dr",
+REFCOUNTED = ("new_job", "run_lanes")
+"""The functions here that allocate; the others are compiled without reference counting
+(:func:`cachesim.engine.link.refcounted`)."""
+
+JOB_FIELDS = ("S", "A", "C", "HS", "HW", "Q", "EX", "EV", "PL", "tmp", "top", "ep", "eki", "dr",
               "ss", "sd", "ski", "skf", "ps", "pd", "pki", "pkf", "ds", "dki", "dkf")
 
 
-@structref.register
+@register_borrowing
 class JobType(types.StructRef):
     def preprocess_fields(self, fields):
         return tuple((name, types.unliteral(t)) for name, t in fields)
@@ -552,7 +557,7 @@ def run_job(j):
             idle(j, a, g, False)
         else:
             decide(j, a)
-    ev = np.zeros(6, dtype=np.int64)
+    ev = j.top
     max_events = j.eki[E.MAX_EVENTS]
     HS = j.HS
     HW = j.HW
@@ -645,7 +650,8 @@ def new_job(ep, eki, hint, U, Z, sd, ski, skf, pd, pki, pkf, dki, dkf):
     ss = S_alloc(sd, ski, skf, n_agents)
     ps = P_alloc(pd, pki, pkf, n_agents, hint[H.POLICY])
     ds = D_alloc(dki, dkf, n_agents)
-    return Job(st, ag, counters, hs, hw, qs, ex, evs, pls, np.zeros(8, dtype=np.int64), ep, eki, dr,
+    return Job(st, ag, counters, hs, hw, qs, ex, evs, pls, np.zeros(8, dtype=np.int64), np.zeros(6, dtype=np.int64),
+               ep, eki, dr,
                ss, sd, ski, skf, ps, pd, pki, pkf, ds, dki, dkf)
 
 

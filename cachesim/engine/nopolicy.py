@@ -6,6 +6,10 @@ from collections import namedtuple
 
 import numpy as np
 
+REFCOUNTED = ("alloc",)
+"""The kernel functions here that allocate; the others compile without reference counting
+(:func:`cachesim.engine.link.refcounted`)."""
+
 NoData = namedtuple("NoData", ["unused"])
 NoState = namedtuple("NoState", ["unused"])
 

@@ -17,10 +17,11 @@ from __future__ import annotations
 from numba import types
 from numba.experimental import structref
 
+from cachesim.engine.borrow import register_borrowing
 from cachesim.episode_data import Ep
 
 
-@structref.register
+@register_borrowing
 class EpRefType(types.StructRef):
     def preprocess_fields(self, fields):
         return tuple((name, types.unliteral(t)) for name, t in fields)

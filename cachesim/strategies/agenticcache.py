@@ -141,6 +141,10 @@ from cachesim.errors import ConfigError
 from cachesim.strategies.base import STRATEGIES
 from cachesim.trace.schema import LOOP_MODELS
 
+REFCOUNTED = ("alloc",)
+"""The kernel functions here that allocate; the others compile without reference counting
+(:func:`cachesim.engine.link.refcounted`)."""
+
 MISS_Q, BACKGROUND = 1, 2
 CONTEXTS = ("reference", "executed")
 LOOPS = ("trace",) + LOOP_MODELS

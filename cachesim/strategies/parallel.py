@@ -38,6 +38,10 @@ from cachesim.errors import ConfigError
 from cachesim.prefill import STEP_FIELD
 from cachesim.strategies.base import STRATEGIES, no_knobs
 
+REFCOUNTED = ("alloc",)
+"""The kernel functions here that allocate; the others compile without reference counting
+(:func:`cachesim.engine.link.refcounted`)."""
+
 PREFETCH, REPLAN = 1, 2
 STALENESS = ("state", "membership", "switch")
 LOOP_STALENESS: dict[str, str] = {"textbook": "state", "coela": "membership", "combo": "membership",

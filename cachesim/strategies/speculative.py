@@ -52,6 +52,10 @@ from cachesim.episode_data import EP_ALL_MASK, R
 from cachesim.errors import ConfigError
 from cachesim.strategies.base import STRATEGIES
 
+REFCOUNTED = ("alloc",)
+"""The kernel functions here that allocate; the others compile without reference counting
+(:func:`cachesim.engine.link.refcounted`)."""
+
 DRAFT, VERIFY = 1, 2
 K_DEPTH, K_ROLLBACK = 0, 1
 F_ACCURACY = 0

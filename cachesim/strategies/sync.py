@@ -24,6 +24,10 @@ from cachesim.engine.loop import log_decision, query, run_reference
 from cachesim.episode_data import R
 from cachesim.strategies.base import STRATEGIES, no_knobs
 
+REFCOUNTED = ("alloc",)
+"""The kernel functions here that allocate; the others compile without reference counting
+(:func:`cachesim.engine.link.refcounted`)."""
+
 SyncData = namedtuple("SyncData", ["unused"])
 SyncState = namedtuple("SyncState", ["unused"])
 
