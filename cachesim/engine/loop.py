@@ -625,7 +625,9 @@ def run_job(j):
 
 
 def new_job(ep, eki, hint, U, Z, sd, ski, skf, pd, pki, pkf, dki, dkf):
-    """A job at the start of the episode, with buffers sized by ``hint``."""
+    """A job at the start of the episode, with buffers sized by ``hint``. The heaps, queries,
+    plan history and logs are not zeroed (zeroing them was a third of a short episode's replay):
+    a row is read only below its buffer's count, and every row is written in full when counted."""
     n_agents = ep.AG.shape[0]
     st = np.zeros(N_S, dtype=np.int64)
     ag = np.zeros((n_agents, N_A), dtype=np.int64)
@@ -640,12 +642,12 @@ def new_job(ep, eki, hint, U, Z, sd, ski, skf, pd, pki, pkf, dki, dkf):
     st[S.RUNNING] = 1
     st[S.BUDGET] = ep.I[EP_BUDGET]
     counters = np.zeros((n_agents, N_C), dtype=np.int64)
-    hs = np.zeros((hint[H.HEAP], 6), dtype=np.int64)
-    hw = np.zeros((hint[H.QUERIES], 3), dtype=np.int64)
-    qs = np.zeros((hint[H.QUERIES], N_Q), dtype=np.int64)
-    ex = np.zeros((n_agents, hint[H.EXEC]), dtype=np.int64)
-    evs = np.zeros((hint[H.EVENTS] if eki[E.RECORD] else 0, EV_COLS), dtype=np.int64)
-    pls = np.zeros((hint[H.PLANS] if eki[E.RECORD] else 0, PL_COLS), dtype=np.int64)
+    hs = np.empty((hint[H.HEAP], 6), dtype=np.int64)
+    hw = np.empty((hint[H.QUERIES], 3), dtype=np.int64)
+    qs = np.empty((hint[H.QUERIES], N_Q), dtype=np.int64)
+    ex = np.empty((n_agents, hint[H.EXEC]), dtype=np.int64)
+    evs = np.empty((hint[H.EVENTS] if eki[E.RECORD] else 0, EV_COLS), dtype=np.int64)
+    pls = np.empty((hint[H.PLANS] if eki[E.RECORD] else 0, PL_COLS), dtype=np.int64)
     dr = Draws(U, Z, np.zeros(U.shape[0] + 1, dtype=np.int64), np.zeros(1, dtype=np.int64))
     ss = S_alloc(sd, ski, skf, n_agents)
     ps = P_alloc(pd, pki, pkf, n_agents, hint[H.POLICY])
