@@ -29,6 +29,7 @@ polars frames are built only when read.
 from __future__ import annotations
 
 import math
+from itertools import accumulate
 from types import SimpleNamespace
 from collections.abc import Sequence
 from functools import cached_property
@@ -53,6 +54,14 @@ AGGREGATE_KEYS: tuple[str, ...] = (
 """The keys of a strategy's aggregate (the CLI's ``--json``); more follow them."""
 
 _EXTRA = [C[k.upper()] for k in EXTRA_COUNTERS]
+
+
+def _columns(*cols: np.ndarray) -> np.ndarray:
+    """The columns side by side (``np.stack(cols, axis=1)``, without its overhead on short ones)."""
+    out = np.empty((cols[0].shape[0], len(cols)), dtype=np.result_type(*cols))
+    for i, col in enumerate(cols):
+        out[:, i] = col
+    return out
 
 
 def _div(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -102,7 +111,7 @@ class Metrics:
         n_ag = [st[0] for st in statics]
         if n:
             c = np.concatenate([r.c for r in rs])
-            ends = np.stack([r.s for r in rs])[:, _ENDS]
+            ends = np.array([r.s[_ENDS] for r in rs])
             ref_dec = np.concatenate([st[1] for st in statics])
         else:
             c = np.zeros((0, len(C)), dtype=np.int64)
@@ -178,13 +187,13 @@ class Metrics:
         episode columns are built from them when first read (:attr:`episode`)."""
         n = len(self.results)
         c, ep_of = self._c, self.ep_of
-        starts = np.concatenate([[0], np.cumsum(n_ag)[:-1]]).astype(np.int64) if n else np.zeros(0, np.int64)
+        starts = np.array(list(accumulate(n_ag[:-1], initial=0)), dtype=np.int64) if n else np.zeros(0, np.int64)
         if n:
             sc = np.add.reduceat(c, starts, axis=0)
-            fp = np.add.reduceat(np.stack([c[:, _K.ENTRIES] * self._eb[ep_of], self._ref_dec], axis=1), starts, axis=0)
+            fp = np.add.reduceat(_columns(c[:, _K.ENTRIES] * self._eb[ep_of], self._ref_dec), starts, axis=0)
             misses = c[:, _K.MISS]
-            floats = np.add.reduceat(np.stack([self._cost, c[:, _K.WAIT_US] / US,
-                                               _div(c[:, _K.MISS_WAIT_US] / US, misses) * misses], axis=1),
+            floats = np.add.reduceat(_columns(self._cost, c[:, _K.WAIT_US] / US,
+                                              _div(c[:, _K.MISS_WAIT_US] / US, misses) * misses),
                                      starts, axis=0)
         else:
             sc = np.zeros((0, len(C)), dtype=np.int64)
