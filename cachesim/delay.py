@@ -42,6 +42,7 @@ import numpy as np
 from cachesim.draws import S_DELAY, normal, uniform
 from cachesim.episode_data import (
     EP_FALLBACK_LAT,
+    MODEL_DRAFT_OWN,
     MODEL_ORACLE,
     MODEL_OWN,
     US,
@@ -270,9 +271,9 @@ def alloc(dki, dkf, n_agents):
 
 def service(dki, dkf, dr, ep, a, row, m):
     """The latency of the base model, without queueing (``m``: the target, the draft, or a part of the
-    row's calls answered by the target, MODEL_ORACLE or MODEL_OWN)."""
+    row's calls answered by the target, MODEL_ORACLE or MODEL_OWN, or by the draft, MODEL_DRAFT_OWN)."""
     tag = dki[K_TAG]
-    o = F_MODEL + 4 * (m if m < 2 else 0)
+    o = F_MODEL + 4 * (m if m < 2 else (1 if m == MODEL_DRAFT_OWN else 0))
     p0 = dkf[o]
     p1 = dkf[o + 1]
     p2 = dkf[o + 2]
@@ -282,7 +283,7 @@ def service(dki, dkf, dr, ep, a, row, m):
     if m == MODEL_ORACLE:
         calls = ep.R[row, R.ORACLE_CALLS]
         lat = ep.R[row, R.ORACLE_LAT_US]
-    elif m == MODEL_OWN:
+    elif m == MODEL_OWN or m == MODEL_DRAFT_OWN:
         calls -= ep.R[row, R.ORACLE_CALLS]
         lat -= ep.R[row, R.ORACLE_LAT_US]
     if tag == T_RECORDED:

@@ -271,7 +271,7 @@ N_R = len(R)
 Ep = namedtuple("Ep", ["R", "TOK", "AG", "TD_OFF", "TD_VAL", "CALL_LAT", "OUTPC", "I", "F"])
 """An episode as the kernel reads it (built by :mod:`cachesim.engine.run`): the row matrix
 ``R[row, R.*]``, tokens of a query per row and model ``TOK[row, model, (in, out, calls)]`` (models: target, draft,
-:data:`MODEL_ORACLE`, :data:`MODEL_OWN`), each
+:data:`MODEL_ORACLE`, :data:`MODEL_OWN`, :data:`MODEL_DRAFT_OWN`), each
 agent's rows ``AG[agent] = (lo, hi)``, the durations of each plan type ``TD_VAL[TD_OFF[t]:
 TD_OFF[t+1]]``, the recorded call latencies, output tokens per recorded call per row, and
 scalars ``I`` (:data:`EP_I`) and ``F`` (:data:`EP_F`)."""
@@ -305,12 +305,15 @@ def _build_ep(d: EpisodeData, models: tuple[str, str]) -> Ep:
     if d.oracle:
         rows[:, R.ORACLE_CALLS] = [o[0] for o in d.oracle]
         rows[:, R.ORACLE_LAT_US] = [o[3] for o in d.oracle]
-    tok = np.zeros((n, 4, 3), dtype=np.int64)
+    tok = np.zeros((n, 5, 3), dtype=np.int64)
     for m, name in enumerate(models):
         for r in range(n):
             tok[r, m] = row_tokens(d, r, name)
+    out_draft = model_ratio(models[1], d.planner_model, "output_tokens", d.family)
     for r in range(n):
         tok[r, MODEL_ORACLE], tok[r, MODEL_OWN] = part_tokens(d, r)
+        ti, to, nc = tok[r, MODEL_OWN]
+        tok[r, MODEL_DRAFT_OWN] = (ti, to if models[1] == d.planner_model else int(round(to * out_draft)), nc)
     ag = np.array([[lo, hi] for lo, hi in zip(d.agent_lo, d.agent_hi, strict=True)], dtype=np.int64).reshape(-1, 2)
     off = np.zeros(d.n_types + 1, dtype=np.int64)
     vals: list[int] = []
@@ -351,10 +354,11 @@ def model_ratio(model: str, planner: str, what: str, family: str) -> float:
     return m.output_tokens.median / p.output_tokens.median
 
 
-MODEL_ORACLE, MODEL_OWN = 2, 3
+MODEL_ORACLE, MODEL_OWN, MODEL_DRAFT_OWN = 2, 3, 4
 """Query "models" beyond the target (0) and draft (1): the target model answering only a part of a
-row's recorded calls, those of a central oracle or the agent's own (``TOK[row, m]``; the delay
-models read the matching part of the row's latency)."""
+row's recorded calls, those of a central oracle or the agent's own, and the draft model answering
+the agent's own part (``TOK[row, m]``; the delay models read the matching part of the row's
+latency)."""
 
 
 def part_tokens(data: EpisodeData, row: int) -> tuple[tuple[int, int, int], tuple[int, int, int]]:

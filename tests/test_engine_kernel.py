@@ -65,7 +65,8 @@ def test_lanes_equal_separate_replays(corpus: tuple[list, list]) -> None:
         knobs = {
             "sync": "sync",
             "parallel": "parallel" + (":events=false" if rng.random() < 0.5 else ""),
-            "speculative": f"speculative:depth={int(rng.integers(1, 4))},draft_accuracy={rng.random():.2f}",
+            "speculative": f"speculative:depth={int(rng.integers(1, 4))},draft_accuracy={rng.random():.2f},"
+                           f"loop={LOOPS[int(rng.integers(len(LOOPS)))]}",
             "agenticcache": f"agenticcache:period_factor={rng.uniform(0.5, 4):.2f},replacement={rng.random() < 0.5},"
                             f"loop={LOOPS[int(rng.integers(len(LOOPS)))]},"
                             + ",".join(f"{k}={c[int(rng.integers(len(c)))]}" for k, c in zip(LOOP_KNOBS, _CHOICES, strict=True)

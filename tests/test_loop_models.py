@@ -157,17 +157,23 @@ def test_the_oracle_budget_counts_its_answers(tmp_path: Path) -> None:
     assert replay(ep, strategy="agenticcache", delay="recorded").episodes["budget_exhausted"].to_list() == [True]
 
 
+@pytest.mark.parametrize("strategy", ["agenticcache", "speculative"])
 @pytest.mark.parametrize("bench", ["tdw-mat", "tdw-cook", "tdw-game", "behavior-1k"])
-def test_every_loop_knob_value_replays_every_benchmark(bench: str) -> None:
+def test_every_loop_knob_value_replays_every_benchmark(bench: str, strategy: str) -> None:
     # each knob set alone on top of the trace's loop model (the first version failed here with
-    # coherent + miss=block: a miss's answer arrived after the oracle had woken its agent)
-    from cachesim.strategies.agenticcache import _CHOICES, LOOP_KNOBS
+    # coherent + miss=block: a miss's answer arrived after the oracle had woken its agent); the
+    # default loop is the trace's
+    import importlib
+    mod = importlib.import_module(f"cachesim.strategies.{strategy}")
     root = Path(__file__).resolve().parents[1] / "traces" / bench / "gpt-5"
     ep = read_episode(sorted(root.glob("*.mcap"))[0])
-    for knob, choices in zip(LOOP_KNOBS, _CHOICES, strict=True):
+    warm = root / "train" if strategy == "agenticcache" else None
+    for knob, choices in zip(mod.LOOP_KNOBS, mod._CHOICES, strict=True):
         for v in choices:
-            t = replay(ep, strategy=f"agenticcache:{knob}={v}", prefill=root / "train", delay="lognormal").totals
+            t = replay(ep, strategy=f"{strategy}:{knob}={v}", prefill=warm, delay="lognormal").totals
             assert 0.0 <= t["success_rate"] <= 1.0 and t["decisions"] > 0, (knob, v)
+    by_name = replay(ep, strategy=f"{strategy}:loop={ep.info.loop}", prefill=warm, delay="lognormal").totals
+    assert replay(ep, strategy=strategy, prefill=warm, delay="lognormal").totals == by_name
 
 
 def test_parallel_staleness_follows_the_loop_model(tmp_path: Path) -> None:

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-from cachesim.episode_data import MODEL_ORACLE, MODEL_OWN
+from cachesim.episode_data import MODEL_DRAFT_OWN, MODEL_ORACLE, MODEL_OWN
 
-__all__ = ["MODEL_ORACLE", "MODEL_OWN"]
+__all__ = ["MODEL_DRAFT_OWN", "MODEL_ORACLE", "MODEL_OWN"]
 
 ACTIVE, BLOCKED, DONE = 0, 1, 2
 """An agent's status."""
@@ -161,7 +161,8 @@ N_Q = len(Q)
 MODEL_TARGET, MODEL_DRAFT = 0, 1
 """The two models a query may go to: the planner (target) model and the draft model; also
 :data:`~cachesim.episode_data.MODEL_ORACLE` and :data:`~cachesim.episode_data.MODEL_OWN`, the
-target answering one part of a row's calls."""
+target answering one part of a row's calls, and :data:`~cachesim.episode_data.MODEL_DRAFT_OWN`,
+the draft answering the agent's own part (:func:`cachesim.engine.loop.query_draft_part`)."""
 
 
 

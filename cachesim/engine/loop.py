@@ -48,6 +48,7 @@ from cachesim.engine.layout import (
     K_RIGHT,
     K_WAIT,
     K_WRONG,
+    MODEL_DRAFT_OWN,
     N_A,
     N_C,
     N_Q,
@@ -237,6 +238,19 @@ def block(j, a, q):
     update_running(j)
 
 
+def _schedule_answer(j, q):
+    """Put query ``q``'s arrival on the wall-event heap; False if it is full."""
+    j.S[S.SEQ] += 1
+    t = j.tmp
+    t[0] = j.Q[q, Q.ARRIVE_US]
+    t[1] = j.S[S.SEQ]
+    t[2] = q
+    if not push(j.HW, j.S, S.HW_N, 2, t):
+        need(j, H.HEAP)
+        return False
+    return True
+
+
 def query(j, a, row, blocking, model, tag, p0, p1, p2):
     """Issue an LLM query about reference decision ``row`` to ``model`` (MODEL_TARGET or
     MODEL_DRAFT; MODEL_ORACLE or MODEL_OWN: the target, about that part of the row's calls); its
@@ -276,17 +290,62 @@ def query(j, a, row, blocking, model, tag, p0, p1, p2):
     j.Q[q, Q.P1] = p1
     j.Q[q, Q.P2] = p2
     j.Q[q, Q.CANCELLED] = 0
-    j.S[S.SEQ] += 1
-    t = j.tmp
-    t[0] = j.Q[q, Q.ARRIVE_US]
-    t[1] = j.S[S.SEQ]
-    t[2] = q
-    if not push(j.HW, j.S, S.HW_N, 2, t):
-        need(j, H.HEAP)
+    if not _schedule_answer(j, q):
         return -1
     if blocking:
         block(j, a, q)
     return q
+
+
+def query_draft_part(j, a, row, blocking, tag, p0, p1, p2):
+    """:func:`query` to the draft model about the agent's own part of ``row``'s calls
+    (``MODEL_DRAFT_OWN``: without a central oracle's), its tokens charged to the draft."""
+    q = query(j, a, row, blocking, MODEL_DRAFT_OWN, tag, p0, p1, p2)
+    if q >= 0:
+        for k in range(2):
+            v = j.ep.TOK[row, MODEL_DRAFT_OWN, k]
+            j.C[a, C.IN_TOK_TARGET + k] -= v
+            j.C[a, C.IN_TOK_DRAFT + k] += v
+    return q
+
+
+def alarm(j, a, us, tag):
+    """A wall-clock event for the strategy: its ``on_answer`` gets query ``q`` (returned; -1 on
+    error), tagged ``tag``, ``us`` microseconds from now. A query of no model: no tokens, no
+    call, not served by the LLM (with serial calls it does not wait for it); ``a`` goes on."""
+    q = j.S[S.N_Q]
+    if q >= j.Q.shape[0]:
+        need(j, H.QUERIES)
+        return -1
+    j.S[S.N_Q] = q + 1
+    for c in range(N_Q):
+        j.Q[q, c] = 0
+    j.Q[q, Q.AGENT] = a
+    j.Q[q, Q.ROW] = j.A[a, A.PENDING]
+    j.Q[q, Q.MODEL] = -1
+    j.Q[q, Q.ANSWER] = -1
+    j.Q[q, Q.ISSUE_US] = j.S[S.NOW]
+    j.Q[q, Q.ISSUE_STEP] = step_now(j)
+    j.Q[q, Q.ARRIVE_US] = j.S[S.NOW] + us
+    j.Q[q, Q.TAG] = tag
+    if not _schedule_answer(j, q):
+        return -1
+    return q
+
+
+def hold_world(j, on):
+    """``on``: the environment pauses (no step passes) until ``hold_world(j, False)``, whoever
+    acts, as if one more agent waited with ``WAIT_WORLD`` (so only with ``E.WORLD``): wall time
+    spent outside the step budget (a rollback's reverse steps)."""
+    j.S[S.N_BLOCKED] += 1 if on else -1
+    update_running(j)
+
+
+def run_reference_instantly(j, a):
+    """Start ``a``'s pending reference plan now and end it at this step boundary, in no step:
+    its step ran outside the step budget (a rollback's extra environment step)."""
+    r = j.A[a, A.PENDING]
+    _start_plan(j, a, j.ep.R[r, R.PTYPE], 1, 0)
 
 
 def wait_for(j, a, q, how):

@@ -135,7 +135,7 @@ from cachesim.engine.loop import (
 )
 from cachesim.episode_data import EP_BUDGET, EP_LOOP, EP_MEDIAN_DUR, R
 from cachesim.errors import ConfigError
-from cachesim.strategies.base import STRATEGIES
+from cachesim.strategies.base import STRATEGIES, check_loop_knobs, pack_loop_knobs
 from cachesim.trace.schema import LOOP_MODELS
 
 MISS_Q, BACKGROUND = 1, 2
@@ -230,12 +230,7 @@ class AgenticCacheStrategyConfig:
             raise ConfigError(f"agenticcache strategy: query_period must be >= 1 step or None; got {self.query_period!r}")
         if not self.period_factor > 0:
             raise ConfigError(f"agenticcache strategy: period_factor must be > 0; got {self.period_factor!r}")
-        if self.loop not in LOOPS:
-            raise ConfigError(f"agenticcache strategy: loop must be one of {LOOPS}; got {self.loop!r}")
-        for name, choices in zip(LOOP_KNOBS, _CHOICES, strict=True):
-            v = getattr(self, name)
-            if v != "loop" and v not in choices:
-                raise ConfigError(f"agenticcache strategy: {name} must be 'loop' or one of {choices}; got {v!r}")
+        check_loop_knobs("agenticcache strategy", self, LOOPS, LOOP_KNOBS, _CHOICES)
         if self.chain_max < 1:
             raise ConfigError(f"agenticcache strategy: chain_max must be >= 1; got {self.chain_max!r}")
 
@@ -258,16 +253,10 @@ def prepare(data, cfg):
 
 
 def pack(cfg: AgenticCacheStrategyConfig) -> tuple[np.ndarray, np.ndarray]:
-    own = []
-    for name, choices in zip(LOOP_KNOBS, _CHOICES, strict=True):
-        v = getattr(cfg, name)
-        if v == "loop" and cfg.loop != "trace":
-            v = LOOP_DEFAULTS[cfg.loop][LOOP_KNOBS.index(name)]
-        own.append(-1 if v == "loop" else choices.index(v))
-    table = [choices.index(LOOP_DEFAULTS[m][i]) for m in LOOP_MODELS for i, choices in enumerate(_CHOICES)]
     ki = np.array([cfg.updates, cfg.replacement, -1 if cfg.query_period is None else cfg.query_period,
                    cfg.confirm_suppression, cfg.correction_suppression, cfg.reuse_inflight,
-                   cfg.context == "executed", not cfg.retry_wrong, *own, *table, cfg.chain_max], dtype=np.int64)
+                   cfg.context == "executed", not cfg.retry_wrong,
+                   *pack_loop_knobs(cfg, LOOP_KNOBS, _CHOICES, LOOP_DEFAULTS), cfg.chain_max], dtype=np.int64)
     return ki, np.array([cfg.period_factor], dtype=np.float64)
 
 

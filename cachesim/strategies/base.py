@@ -26,9 +26,13 @@ Python that numba compiles (see ``docs/plugins.md``):
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
+from cachesim.errors import ConfigError
 from cachesim.registry import Registry
+from cachesim.trace.schema import LOOP_MODELS
 
 STRATEGIES: Registry[type] = Registry("strategy")
 """Strategy name -> its config dataclass."""
@@ -37,3 +41,31 @@ STRATEGIES: Registry[type] = Registry("strategy")
 def no_knobs(cfg: object) -> tuple[np.ndarray, np.ndarray]:
     """``pack`` of a plug-in without numeric knobs."""
     return np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.float64)
+
+
+def check_loop_knobs(what: str, cfg: Any, loops: tuple[str, ...], knobs: tuple[str, ...],
+                     choices: tuple[tuple[str, ...], ...]) -> None:
+    """Refuse a ``loop`` not in ``loops`` and a loop knob neither ``"loop"`` nor one of its choices."""
+    loop = cfg.loop
+    if loop not in loops:
+        raise ConfigError(f"{what}: loop must be one of {loops}; got {loop!r}")
+    for name, ch in zip(knobs, choices, strict=True):
+        v = getattr(cfg, name)
+        if v != "loop" and v not in ch:
+            raise ConfigError(f"{what}: {name} must be 'loop' or one of {ch}; got {v!r}")
+
+
+def pack_loop_knobs(cfg: Any, knobs: tuple[str, ...], choices: tuple[tuple[str, ...], ...],
+                    defaults: dict[str, tuple[str, ...]]) -> list[int]:
+    """A strategy's loop knobs as integers: each knob's choice index (-1: the episode's loop
+    model's, when ``loop`` is ``trace`` and the knob ``loop``), then every loop model's row of
+    :data:`~cachesim.trace.schema.LOOP_MODELS` order (read by the kernel with the episode's
+    ``EP_LOOP``)."""
+    loop = cfg.loop
+    own = []
+    for i, (name, ch) in enumerate(zip(knobs, choices, strict=True)):
+        v = getattr(cfg, name)
+        if v == "loop" and loop != "trace":
+            v = defaults[loop][i]
+        own.append(-1 if v == "loop" else ch.index(v))
+    return own + [ch.index(defaults[m][i]) for m in LOOP_MODELS for i, ch in enumerate(choices)]
