@@ -55,6 +55,17 @@ def test_every_loop_model_compiles_to_what_plain_python_gives(corpus: tuple[list
     assert fast.events.equals(slow.events) and fast.plans.equals(slow.plans)
 
 
+@pytest.mark.parametrize("loop", ["textbook", "coela", "combo", "coherent", "combo,reverse=actions,irreversible=",
+                                  "coherent,rollback=available,verify=moving"])
+def test_every_speculative_loop_compiles_to_what_plain_python_gives(corpus: tuple[list, list], loop: str) -> None:
+    evals, _ = corpus
+    spec = f"speculative:loop={loop},draft_accuracy=0.4"
+    fast = replay(evals, strategy=spec, delay="lognormal", seed=3)
+    slow = replay(evals, strategy=spec, delay="lognormal", seed=3, jit=False)
+    assert fast.totals == slow.totals
+    assert fast.events.equals(slow.events) and fast.plans.equals(slow.plans)
+
+
 def test_lanes_equal_separate_replays(corpus: tuple[list, list]) -> None:
     evals, train = corpus
     rng = np.random.default_rng(11)
