@@ -143,15 +143,18 @@ H_NQ, H_BEFORE, H_SERVED, H_EXEC, H_DUR = range(5)
 
 SpecData = namedtuple("SpecData", ["masks"])
 """``masks[0]``: the ``still`` plan types, ``masks[1]``: the ``irreversible`` ones (bit masks)."""
-SpecState = namedtuple("SpecState", ["out", "n_out", "cap_wait", "forced", "known_row", "m", "hist", "hn",
-                                     "defer", "n_defer", "oracle_row", "parked", "hold"])
-"""Per agent: the verifications in flight in issue order (``out[a, :n_out[a]]``), the one the
-agent waits for at the depth limit, a pending forced run (``F_*``), the row whose verified answer
-arrived while the agent could not switch to it; ``m``: the resolved loop knobs; ``hist[a, k]``: the
-agent's last plans (queries issued before it started, pending row before, row served or -1, plan index, steps);
-``defer``: verifications held while a still plan ran; ``oracle_row``: the row the oracle last
-answered; ``parked``: waiting for a joint rollback's pause to end; ``hold``: its alarm query (-1:
-none) and end time."""
+SpecState = namedtuple("SpecState", ["s", "q", "hist", "g"])
+"""Per agent ``s[a, X_*]``: the columns below; ``q[a, 0, :s[a, X_NOUT]]``: its verifications in
+flight in issue order, ``q[a, 1, :s[a, X_NDEFER]]``: those held while a still plan ran;
+``hist[a, k, H_*]``: its last plans (queries issued before it started, pending row before, row
+served or -1, plan index, steps); ``g``: the resolved loop knobs (``M_*``), then a joint
+rollback's pause: its alarm query (-1: none) and end time."""
+(X_NOUT, X_CAP, X_FORCED, X_KNOWN, X_HN, X_NDEFER, X_ORACLE, X_PARKED, N_X) = range(9)
+"""``X_CAP``: the verification the agent waits for at the depth limit; ``X_FORCED``: what its next
+decision does instead of drafting (``F_*``); ``X_KNOWN``: the row whose verified answer arrived
+while it could not switch to it; ``X_ORACLE``: the row the oracle last answered; ``X_PARKED``: it
+waits for a joint rollback's pause to end."""
+G_HOLD, G_HOLD_END = N_M, N_M + 1
 
 
 @STRATEGIES.register("speculative")
@@ -210,17 +213,19 @@ def pack(cfg: SpeculativeConfig) -> tuple[np.ndarray, np.ndarray]:
 
 
 def alloc(sd, ski, skf, n_agents):
-    return SpecState(np.zeros((n_agents, ski[K_DEPTH] + 1), dtype=np.int64), np.zeros(n_agents, dtype=np.int64),
-                     np.full(n_agents, -1, dtype=np.int64), np.zeros(n_agents, dtype=np.int64),
-                     np.full(n_agents, -1, dtype=np.int64), np.zeros(N_M, dtype=np.int64),
-                     np.zeros((n_agents, HN, 5), dtype=np.int64), np.zeros(n_agents, dtype=np.int64),
-                     np.zeros((n_agents, ski[K_DEPTH] + 1), dtype=np.int64), np.zeros(n_agents, dtype=np.int64),
-                     np.full(n_agents, -1, dtype=np.int64), np.zeros(n_agents, dtype=np.int64),
-                     np.array([-1, 0], dtype=np.int64))
+    st = np.zeros((n_agents, N_X), dtype=np.int64)
+    for a in range(n_agents):
+        st[a, X_CAP] = -1
+        st[a, X_KNOWN] = -1
+        st[a, X_ORACLE] = -1
+    g = np.zeros(N_M + 2, dtype=np.int64)
+    g[G_HOLD] = -1
+    return SpecState(st, np.zeros((n_agents, 2, ski[K_DEPTH] + 1), dtype=np.int64),
+                     np.zeros((n_agents, HN, 5), dtype=np.int64), g)
 
 
 def begin(j):
-    m = j.ss.m
+    m = j.ss.g
     for i in range(N_M):
         v = j.ski[K_MODES + i]
         m[i] = v if v >= 0 else j.ski[K_MODES + N_M + N_M * j.ep.I[EP_LOOP] + i]
@@ -230,7 +235,7 @@ def begin(j):
 
 def _note(j, a, before, served):
     ss = j.ss
-    n = ss.hn[a]
+    n = ss.s[a, X_HN]
     if n == HN:
         for k in range(HN - 1):
             for c in range(5):
@@ -241,7 +246,7 @@ def _note(j, a, before, served):
     ss.hist[a, n, H_SERVED] = served
     ss.hist[a, n, H_EXEC] = j.A[a, A.N_EXEC] - 1
     ss.hist[a, n, H_DUR] = j.A[a, A.PEND] - j.A[a, A.PSTART]
-    ss.hn[a] = n + 1
+    ss.s[a, X_HN] = n + 1
 
 
 def _ref(j, a):
@@ -277,13 +282,13 @@ def _draft_choice(j, r):
 def _draft(j, a, r):
     t = _draft_choice(j, r)
     log_decision(j, a, K_DRAFT_RIGHT if serves(j, a, t) >= 0 else K_DRAFT_WRONG, t)
-    oracle = j.ss.m[M_ORACLE] == OR_SYNC
+    oracle = j.ss.g[M_ORACLE] == OR_SYNC
     verify = query(j, a, r, 0, MODEL_OWN if oracle else MODEL_TARGET, VERIFY, t, 0, j.A[a, A.N_EXEC])
     if verify < 0:
         return
     ss = j.ss
-    ss.out[a, ss.n_out[a]] = verify
-    ss.n_out[a] += 1
+    ss.q[a, 0, ss.s[a, X_NOUT]] = verify
+    ss.s[a, X_NOUT] += 1
     if oracle:
         query_draft_part(j, a, r, 1, DRAFT, verify, 0, 0)
     else:
@@ -292,22 +297,22 @@ def _draft(j, a, r):
 
 def on_decision(j, a):
     ss = j.ss
-    while ss.n_defer[a] > 0:
-        q = ss.defer[a, 0]
-        for k in range(ss.n_defer[a] - 1):
-            ss.defer[a, k] = ss.defer[a, k + 1]
-        ss.n_defer[a] -= 1
+    while ss.s[a, X_NDEFER] > 0:
+        q = ss.q[a, 1, 0]
+        for k in range(ss.s[a, X_NDEFER] - 1):
+            ss.q[a, 1, k] = ss.q[a, 1, k + 1]
+        ss.s[a, X_NDEFER] -= 1
         _verdict(j, a, q, False)
         if j.A[a, A.STATUS] != ACTIVE or j.A[a, A.PTYPE] != -1:
             return
-    if ss.hold[0] != -1:
-        ss.parked[a] = 1
+    if ss.g[G_HOLD] != -1:
+        ss.s[a, X_PARKED] = 1
         park(j, a)
         return
     r = j.A[a, A.PENDING]
-    f = ss.forced[a]
-    if f != F_NONE or ss.known_row[a] == r:
-        ss.forced[a] = F_NONE
+    f = ss.s[a, X_FORCED]
+    if f != F_NONE or ss.s[a, X_KNOWN] == r:
+        ss.s[a, X_FORCED] = F_NONE
         if f == F_TARGET:
             log_decision(j, a, K_MISS, -1)
             query(j, a, r, WAIT_WORLD, MODEL_TARGET, TARGET_Q, 0, 0, 0)
@@ -317,18 +322,18 @@ def on_decision(j, a):
         else:
             _ref(j, a)
         return
-    oracle = ss.m[M_ORACLE] == OR_SYNC
+    oracle = ss.g[M_ORACLE] == OR_SYNC
     if oracle and j.ep.R[r, R.N_CALLS] == 0:
         log_decision(j, a, K_FREE, -1)
         _ref(j, a)
         return
-    if ss.n_out[a] >= j.ski[K_DEPTH]:
-        q = ss.out[a, 0]
+    if ss.s[a, X_NOUT] >= j.ski[K_DEPTH]:
+        q = ss.q[a, 0, 0]
         log_decision(j, a, K_WAIT, -1)
-        ss.cap_wait[a] = q
+        ss.s[a, X_CAP] = q
         wait_for(j, a, q, WAIT_WORLD)
         return
-    if oracle and j.ep.R[r, R.ORACLE_CALLS] > 0 and ss.oracle_row[a] != r:
+    if oracle and j.ep.R[r, R.ORACLE_CALLS] > 0 and ss.s[a, X_ORACLE] != r:
         query(j, a, r, WAIT_WORLD, MODEL_ORACLE, ORACLE_Q, 0, 0, 0)
         return
     _draft(j, a, r)
@@ -347,11 +352,11 @@ def on_answer(j, q):
     tag = j.Q[q, Q.TAG]
     if tag == DRAFT:
         t = j.Q[j.Q[q, Q.P0], Q.P0]
-        if ss.forced[a] == F_TARGET:
+        if ss.s[a, X_FORCED] == F_TARGET:
             j.Q[j.Q[q, Q.P0], Q.P1] = 1
             on_decision(j, a)
             return
-        if ss.known_row[a] == j.Q[q, Q.ROW]:
+        if ss.s[a, X_KNOWN] == j.Q[q, Q.ROW]:
             _ref(j, a)
             return
         _run(j, a, t)
@@ -360,31 +365,31 @@ def on_answer(j, q):
         _resume(j)
         return
     if tag == ORACLE_Q:
-        ss.oracle_row[a] = j.Q[q, Q.ROW]
+        ss.s[a, X_ORACLE] = j.Q[q, Q.ROW]
         on_decision(j, a)
         return
     if tag == TARGET_Q:
-        if ss.hold[0] != -1:
-            ss.forced[a] = F_REF
-            ss.parked[a] = 1
+        if ss.g[G_HOLD] != -1:
+            ss.s[a, X_FORCED] = F_REF
+            ss.s[a, X_PARKED] = 1
             park(j, a)
         else:
             _ref(j, a)
         return
-    n = ss.n_out[a]
+    n = ss.s[a, X_NOUT]
     for i in range(n):
-        if ss.out[a, i] == q:
+        if ss.q[a, 0, i] == q:
             for k in range(i, n - 1):
-                ss.out[a, k] = ss.out[a, k + 1]
-            ss.n_out[a] = n - 1
+                ss.q[a, 0, k] = ss.q[a, 0, k + 1]
+            ss.s[a, X_NOUT] = n - 1
             break
-    waited = ss.cap_wait[a] == q
+    waited = ss.s[a, X_CAP] == q
     if waited:
-        ss.cap_wait[a] = -1
+        ss.s[a, X_CAP] = -1
     pt = j.A[a, A.PTYPE]
-    if j.Q[q, Q.P1] == 0 and ss.m[M_VERIFY] == V_MOVING and pt != -1 and (j.sd.masks[0] >> pt) & 1:
-        ss.defer[a, ss.n_defer[a]] = q
-        ss.n_defer[a] += 1
+    if j.Q[q, Q.P1] == 0 and ss.g[M_VERIFY] == V_MOVING and pt != -1 and (j.sd.masks[0] >> pt) & 1:
+        ss.q[a, 1, ss.s[a, X_NDEFER]] = q
+        ss.s[a, X_NDEFER] += 1
         return
     if j.Q[q, Q.P1] == 0 and _verdict(j, a, q, waited):
         return
@@ -398,12 +403,12 @@ def _verdict(j, a, q, waited):
     ss = j.ss
     row = j.Q[q, Q.ROW]
     if _drafted(j, a, q):
-        ss.known_row[a] = row
+        ss.s[a, X_KNOWN] = row
         return True
     if j.Q[q, Q.P0] == j.Q[q, Q.ANSWER]:
         return False
     count(j, a, C.MISMATCHES)
-    mode = ss.m[M_ROLLBACK]
+    mode = ss.g[M_ROLLBACK]
     if mode == RB_JOINT:
         return _joint(j, a, q, waited)
     if mode == RB_AVAILABLE:
@@ -415,7 +420,7 @@ def _verdict(j, a, q, waited):
         if waited:
             _ref(j, a)
             return True
-        ss.known_row[a] = row
+        ss.s[a, X_KNOWN] = row
     return False
 
 
@@ -425,7 +430,7 @@ def _switch(j, a):
     interrupt(j, a)
     count(j, a, C.ROLLBACKS)
     if j.ski[K_ROLLBACK]:
-        j.ss.forced[a] = F_REF
+        j.ss.s[a, X_FORCED] = F_REF
         idle(j, a, j.ski[K_ROLLBACK], True)
     else:
         _ref(j, a)
@@ -443,9 +448,9 @@ def _available(j, a, q, waited):
     r = j.A[a, A.PENDING]
     if not (j.ep.R[r, R.AVAIL] >> ans) & 1:
         return False
-    for i in range(ss.n_out[a]):
-        if ss.out[a, i] > q:
-            j.Q[ss.out[a, i], Q.P1] = 1
+    for i in range(ss.s[a, X_NOUT]):
+        if ss.q[a, 0, i] > q:
+            j.Q[ss.q[a, 0, i], Q.P1] = 1
     row = j.Q[q, Q.ROW]
     if j.A[a, A.PTYPE] != -1:
         if r == row:
@@ -460,14 +465,14 @@ def _available(j, a, q, waited):
         _run(j, a, ans)
         return True
     if r == row:
-        ss.known_row[a] = row
+        ss.s[a, X_KNOWN] = row
     return False
 
 
 def _undo(j, b, q):
     """Undo ``b``'s plans started after query ``q`` was issued, newest first; returns how many."""
     ss = j.ss
-    n = ss.hn[b]
+    n = ss.s[b, X_HN]
     k = n
     while k > 0 and ss.hist[b, k - 1, H_NQ] > q:
         k -= 1
@@ -484,7 +489,7 @@ def _undo(j, b, q):
         if served > before:
             j.C[b, C.SKIPPED] -= served - before
         j.A[b, A.PENDING] = before
-    ss.hn[b] = k
+    ss.s[b, X_HN] = k
     return n - k
 
 
@@ -497,22 +502,22 @@ def _joint(j, a, q, waited):
     for b in range(n_agents):
         if j.A[b, A.STATUS] == DONE:
             continue
-        k = ss.hn[b]
+        k = ss.s[b, X_HN]
         while k > 0 and ss.hist[b, k - 1, H_NQ] > q:
             k -= 1
             if (j.sd.masks[1] >> j.EX[b, ss.hist[b, k, H_EXEC]]) & 1:
                 for c in range(n_agents):
                     if j.A[c, A.STATUS] != DONE:
-                        ss.forced[c] = F_TARGET
+                        ss.s[c, X_FORCED] = F_TARGET
                 return False
     count(j, a, C.ROLLBACKS)
     actions = 0
     for b in range(n_agents):
         if j.A[b, A.STATUS] == DONE:
             continue
-        for i in range(ss.n_out[b]):
-            if ss.out[b, i] > q or j.Q[ss.out[b, i], Q.ISSUE_STEP] >= s0:
-                j.Q[ss.out[b, i], Q.P1] = 1
+        for i in range(ss.s[b, X_NOUT]):
+            if ss.q[b, 0, i] > q or j.Q[ss.q[b, 0, i], Q.ISSUE_STEP] >= s0:
+                j.Q[ss.q[b, 0, i], Q.P1] = 1
         stop = False
         if _drafted(j, b, -1):
             dq = j.A[b, A.BLOCK_Q]
@@ -523,33 +528,33 @@ def _joint(j, a, q, waited):
         running = j.A[b, A.PTYPE] != -1
         n = _undo(j, b, q)
         actions += n
-        if n > 0 and (b == a or ss.m[M_REVERSE] == REV_STEPS):
-            ss.forced[b] = F_NOW
+        if n > 0 and (b == a or ss.g[M_REVERSE] == REV_STEPS):
+            ss.s[b, X_FORCED] = F_NOW
         if stop or (running and j.A[b, A.PTYPE] == -1) or (b == a and waited):
-            ss.parked[b] = 1
+            ss.s[b, X_PARKED] = 1
             park(j, b)
-    steps = step_now(j) - s0 if ss.m[M_REVERSE] == REV_STEPS else actions
+    steps = step_now(j) - s0 if ss.g[M_REVERSE] == REV_STEPS else actions
     cost = (max(steps, 0) + 1) * j.ep.I[EP_SPS]
     start = j.S[S.NOW]
-    if ss.hold[0] != -1:
-        j.Q[ss.hold[0], Q.CANCELLED] = 1
-        if ss.hold[1] > start:
-            start = ss.hold[1]
+    if ss.g[G_HOLD] != -1:
+        j.Q[ss.g[G_HOLD], Q.CANCELLED] = 1
+        if ss.g[G_HOLD_END] > start:
+            start = ss.g[G_HOLD_END]
     else:
         hold_world(j, True)
-    ss.hold[1] = start + cost
-    ss.hold[0] = alarm(j, a, ss.hold[1] - j.S[S.NOW], HOLD)
+    ss.g[G_HOLD_END] = start + cost
+    ss.g[G_HOLD] = alarm(j, a, ss.g[G_HOLD_END] - j.S[S.NOW], HOLD)
     return True
 
 
 def _resume(j):
     """A joint rollback's pause ends: the parked agents decide."""
     ss = j.ss
-    ss.hold[0] = -1
+    ss.g[G_HOLD] = -1
     hold_world(j, False)
     for b in range(j.A.shape[0]):
-        if ss.parked[b]:
-            ss.parked[b] = 0
+        if ss.s[b, X_PARKED]:
+            ss.s[b, X_PARKED] = 0
             wake(j, b, 0)
 
 
