@@ -55,6 +55,17 @@ def test_every_loop_model_compiles_to_what_plain_python_gives(corpus: tuple[list
     assert fast.events.equals(slow.events) and fast.plans.equals(slow.plans)
 
 
+@pytest.mark.parametrize("loop", ["textbook", "coela", "combo", "coherent", "combo,reverse=actions,irreversible=",
+                                  "coherent,rollback=available,verify=moving"])
+def test_every_speculative_loop_compiles_to_what_plain_python_gives(corpus: tuple[list, list], loop: str) -> None:
+    evals, _ = corpus
+    spec = f"speculative:loop={loop},draft_accuracy=0.4"
+    fast = replay(evals, strategy=spec, delay="lognormal", seed=3)
+    slow = replay(evals, strategy=spec, delay="lognormal", seed=3, jit=False)
+    assert fast.totals == slow.totals
+    assert fast.events.equals(slow.events) and fast.plans.equals(slow.plans)
+
+
 def test_lanes_equal_separate_replays(corpus: tuple[list, list]) -> None:
     evals, train = corpus
     rng = np.random.default_rng(11)
@@ -65,7 +76,8 @@ def test_lanes_equal_separate_replays(corpus: tuple[list, list]) -> None:
         knobs = {
             "sync": "sync",
             "parallel": "parallel" + (":events=false" if rng.random() < 0.5 else ""),
-            "speculative": f"speculative:depth={int(rng.integers(1, 4))},draft_accuracy={rng.random():.2f}",
+            "speculative": f"speculative:depth={int(rng.integers(1, 4))},draft_accuracy={rng.random():.2f},"
+                           f"loop={LOOPS[int(rng.integers(len(LOOPS)))]}",
             "agenticcache": f"agenticcache:period_factor={rng.uniform(0.5, 4):.2f},replacement={rng.random() < 0.5},"
                             f"loop={LOOPS[int(rng.integers(len(LOOPS)))]},"
                             + ",".join(f"{k}={c[int(rng.integers(len(c)))]}" for k, c in zip(LOOP_KNOBS, _CHOICES, strict=True)
