@@ -787,3 +787,49 @@ def test_13_a_prefill_count_of_2_to_the_64_is_refused_not_a_crash(artifact: Path
     assert "/entries/0/count: count must be an integer between 0 and 1e+12" in capsys.readouterr().err
     with pytest.raises(Exception, match="count must be an integer between 0 and 1e"):
         Prefill.load(bad)
+
+
+# -- 12 (part). A huge file is refused before it is read ---------------------------------------
+
+_HUGE_COMMANDS = """
+import contextlib, io, json, resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (6 * 2 ** 30, resource.RLIM_INFINITY))
+from cachesim.cli import main
+for command in json.loads(sys.argv[1]):
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+        code = main(command)
+    print(json.dumps([command[0], code, out.getvalue()]))
+"""
+
+
+def test_12_a_20_gb_file_is_refused_by_every_command_without_reading_it(tmp_path: Path) -> None:
+    """Sparse 20 GB files (no disk used), one starting as MCAP and one not: every command names
+    the file and exits non-zero, in a process whose address space is capped at 6 GiB, so that a
+    whole read fails at once instead of paging."""
+    import os
+    import subprocess
+    import sys
+
+    commands, why = [], {}
+    for name, head, reason in (("huge.mcap", MAGIC + b"\x01", "larger than a trace can be (at most 1,073,741,824 bytes"),
+                               ("other.mcap", b"not a trace", "not an MCAP file (bad magic bytes)")):
+        huge = tmp_path / name
+        with open(huge, "wb") as f:
+            f.write(head)
+            f.truncate(20 * 2 ** 30)
+        sweep = tmp_path / f"{name}.toml"
+        sweep.write_text(f'[[corpus]]\ntraces = "{huge}"\n[[strategy]]\nname = "sync"\n')
+        commands += [["validate", str(huge)], ["info", str(huge)], ["replay", str(huge), "--strategy", "agenticcache"],
+                     ["locality", str(huge)], ["sweep", str(sweep), "--out", str(tmp_path / "out")]]
+        why[str(huge)] = reason
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    done = subprocess.run([sys.executable, "-c", _HUGE_COMMANDS, json.dumps(commands)], capture_output=True,
+                          text=True, timeout=300, env=env)
+    assert done.returncode == 0, done.stderr[-2000:]
+    results = [json.loads(line) for line in done.stdout.splitlines()]
+    assert [r[0] for r in results] == [c[0] for c in commands]
+    for command, (_, code, text) in zip(commands, results, strict=True):
+        huge = next(p for p in why if p in " ".join(command) or p in text)
+        assert code != 0 and f"{huge}: " in text and why[huge] in text and "Traceback" not in text, (command, text)
+    assert "21,474,836,480 bytes" in results[0][2]

@@ -29,6 +29,7 @@ from typing import Any, Protocol
 
 from cachesim.errors import ConfigError
 from cachesim.sweep.worker import CACHE, Task, TaskResult, run_task
+from cachesim.trace.records import read_trace_bytes
 
 EXECUTORS = ("local", "ray")
 
@@ -174,7 +175,7 @@ class RayExecutor:
         for t in tasks:
             c = t.corpus
             if c.fingerprint not in shipped:
-                shipped[c.fingerprint] = ray.put({p: _read(p) for p in c.traces})
+                shipped[c.fingerprint] = ray.put({p: read_trace_bytes(p) for p in c.traces})
         queue = [dataclasses.replace(t, corpus=dataclasses.replace(t.corpus, payload=(shipped[t.corpus.fingerprint],)))
                  for t in tasks]
         queue.reverse()
@@ -194,8 +195,3 @@ class RayExecutor:
         if self.started:
             self.ray.shutdown()
             self.started = False
-
-
-def _read(path: str) -> bytes:
-    with open(path, "rb") as f:
-        return f.read()

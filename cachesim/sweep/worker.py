@@ -30,7 +30,7 @@ from cachesim.pricing import PriceTable
 from cachesim.replay import episode_data, plan_lane
 from cachesim.trace import Episode
 from cachesim.trace.reader import episodes_from_contents
-from cachesim.trace.records import Contents, read_contents
+from cachesim.trace.records import Contents, read_contents, read_trace_bytes
 
 CACHE_FILE_BYTES = 64 << 20
 """Trace bytes a worker keeps decoded (decoded episodes take about 13 times their file size)."""
@@ -234,11 +234,7 @@ def _planned(ref: CorpusRef, k: int, path: str, shipped: dict[str, bytes] | None
     if shipped is not None:
         data = shipped[path]
     else:
-        try:
-            with open(path, "rb") as f:
-                data = f.read()
-        except OSError as exc:
-            raise TraceError(path, "", f"cannot read: {exc.strerror or exc}") from None
+        data = read_trace_bytes(path)
     if ref.digests and hashlib.sha256(data).hexdigest() != ref.digests[k]:
         raise TraceError(path, "", f"changed since the sweep was planned (corpus {ref.name!r}): its rows would "
                                    "not belong to the planned trial ids; run the sweep again to plan it anew")

@@ -9,6 +9,7 @@ offset and the record, never a traceback from deep inside a library.
 
 from __future__ import annotations
 
+import contextlib
 import mmap
 import os
 import stat
@@ -16,12 +17,15 @@ import struct
 import threading
 import warnings
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import BinaryIO
 
 import numpy as np
 import zstandard
 
 from cachesim.errors import REQUIRE_CRC_ENV, TraceError, UncheckedTraceWarning
+from cachesim.trace.schema import MAX_TRACE_BYTES
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -472,13 +476,28 @@ def _check_crcs(path: str, data: bytes | mmap.mmap) -> tuple[int, int] | None:
     return data_end_at, footer_at
 
 
-def _open_trace(path: str):  # noqa: ANN202 - a binary file object
-    """Open a trace for reading, refusing what is not a regular file first: opening a FIFO
-    named ``*.mcap`` would block until something writes to it, and a device never ends."""
-    st = os.stat(path)
-    if not stat.S_ISREG(st.st_mode):
-        raise TraceError(path, "", "not a regular file (a FIFO, device or folder cannot be a trace)")
-    return open(path, "rb")
+@contextlib.contextmanager
+def _open_trace(path: str) -> Iterator[tuple[BinaryIO, int]]:
+    """Open a trace for reading and yield it (positioned after its magic bytes) with its size.
+
+    Refused before anything else is read: a path that is not a regular file (opening a FIFO
+    named ``*.mcap`` would block until something writes to it, and a device never ends), a
+    file that does not start with the MCAP magic (8 bytes read), and one larger than
+    :data:`~cachesim.trace.schema.MAX_TRACE_BYTES` (which would be read whole into memory).
+    An OS error is a :class:`~cachesim.errors.TraceError` naming the file."""
+    try:
+        st = os.stat(path)
+        if not stat.S_ISREG(st.st_mode):
+            raise TraceError(path, "", "not a regular file (a FIFO, device or folder cannot be a trace)")
+        with open(path, "rb") as f:
+            _check_magic(path, f.read(len(MAGIC)))
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_TRACE_BYTES:
+                raise TraceError(path, "file", f"{size:,} bytes, larger than a trace can be (at most {MAX_TRACE_BYTES:,} "
+                                               "bytes, MAX_TRACE_BYTES: one episode, read whole into memory)")
+            yield f, size
+    except OSError as exc:
+        raise TraceError(path, "", f"cannot read: {exc.strerror or exc}") from None
 
 
 def _check_magic(path: str, head: bytes) -> None:
@@ -489,16 +508,17 @@ def _check_magic(path: str, head: bytes) -> None:
         raise TraceError(path, "header", "not an MCAP file (bad magic bytes)")
 
 
+def read_trace_bytes(path: str) -> bytes:
+    """The bytes of a trace file, read only after :func:`_open_trace` has checked it."""
+    with _open_trace(path) as (f, _):
+        return MAGIC + f.read()
+
+
 def read_contents(path: str, data: bytes | None = None) -> Contents:
-    """Read every record of an MCAP file; raises TraceError on any damage."""
+    """Read every record of an MCAP file (or of its bytes ``data``, already read); raises
+    TraceError on any damage."""
     if data is None:
-        try:
-            with _open_trace(path) as f:
-                head = f.read(len(MAGIC))
-                _check_magic(path, head)
-                data = head + f.read()
-        except OSError as exc:
-            raise TraceError(path, "", f"cannot read: {exc.strerror or exc}") from None
+        data = read_trace_bytes(path)
     _check_magic(path, data[:len(MAGIC)])
     ends = _check_crcs(path, data)
     complete = ends is not None
@@ -518,48 +538,40 @@ def read_contents(path: str, data: bytes | None = None) -> Contents:
 
 def read_summary(path: str) -> Summary:
     """Read the header, footer, summary section and metadata records, and no message."""
-    try:
-        with _open_trace(path) as f:
-            f.seek(0, 2)
-            size = f.tell()
-            f.seek(0)
-            head = f.read(8 + 9 + 4)
-            _check_magic(path, head[:len(MAGIC)])
-            if size < 8 + _FOOTER_LEN + 8:
-                raise TraceError(path, "footer", "file is truncated: too short for a footer")
-            f.seek(size - 8 - _FOOTER_LEN)
-            tail = f.read(_FOOTER_LEN + 8)
-            if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
-                raise TraceError(path, "footer", "file is truncated or damaged: no footer at the end")
-            summary_start, _, _ = struct.unpack_from("<QQI", tail, 9)
-            if summary_start == 0 or summary_start > size - 8 - _FOOTER_LEN:
-                raise TraceError(path, "footer", "no summary section (was the file written by cachesim?)")
-            # The checksums of the summary and of the data section (which holds the metadata
-            # records read below), as a full read checks them: a flipped bit must not change what
-            # `info` and sweep planning report. Mapped, not read: crc32 streams the pages.
-            with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
-                _check_crcs(path, mapped)
-            f.seek(summary_start)
-            section = f.read(size - 8 - _FOOTER_LEN - summary_start)
-            f.seek(8)
-            header = _Cursor(f.read(min(size, 4096)), path, 8)
-            profile = ""
-            if header.end >= 9 and header.buf[0] == OP_HEADER:
-                header.pos = 9
-                profile = header.string("header profile")
-            summary, metadata_at = _parse_summary(_Cursor(section, path, summary_start), path, profile)
-            for offset, length in metadata_at:
-                f.seek(offset)
-                blob = f.read(length)
-                mc = _Cursor(blob, path, offset)
-                if mc.end < 9 or blob[0] != OP_METADATA:
-                    raise TraceError(path, f"byte {offset}", "metadata index points at no metadata record")
-                mc.pos = 9
-                name = mc.string("metadata name")
-                summary.metadata[name] = mc.str_map("metadata map")
-            return summary
-    except OSError as exc:
-        raise TraceError(path, "", f"cannot read: {exc.strerror or exc}") from None
+    with _open_trace(path) as (f, size):
+        if size < 8 + _FOOTER_LEN + 8:
+            raise TraceError(path, "footer", "file is truncated: too short for a footer")
+        f.seek(size - 8 - _FOOTER_LEN)
+        tail = f.read(_FOOTER_LEN + 8)
+        if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
+            raise TraceError(path, "footer", "file is truncated or damaged: no footer at the end")
+        summary_start, _, _ = struct.unpack_from("<QQI", tail, 9)
+        if summary_start == 0 or summary_start > size - 8 - _FOOTER_LEN:
+            raise TraceError(path, "footer", "no summary section (was the file written by cachesim?)")
+        # The checksums of the summary and of the data section (which holds the metadata
+        # records read below), as a full read checks them: a flipped bit must not change what
+        # `info` and sweep planning report. Mapped, not read: crc32 streams the pages.
+        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
+            _check_crcs(path, mapped)
+        f.seek(summary_start)
+        section = f.read(size - 8 - _FOOTER_LEN - summary_start)
+        f.seek(8)
+        header = _Cursor(f.read(min(size, 4096)), path, 8)
+        profile = ""
+        if header.end >= 9 and header.buf[0] == OP_HEADER:
+            header.pos = 9
+            profile = header.string("header profile")
+        summary, metadata_at = _parse_summary(_Cursor(section, path, summary_start), path, profile)
+        for offset, length in metadata_at:
+            f.seek(offset)
+            blob = f.read(length)
+            mc = _Cursor(blob, path, offset)
+            if mc.end < 9 or blob[0] != OP_METADATA:
+                raise TraceError(path, f"byte {offset}", "metadata index points at no metadata record")
+            mc.pos = 9
+            name = mc.string("metadata name")
+            summary.metadata[name] = mc.str_map("metadata map")
+        return summary
 
 
 def _parse_summary(c: _Cursor, path: str, profile: str) -> tuple[Summary, list[tuple[int, int]]]:

@@ -47,6 +47,12 @@ MAX_TOKENS = 10 ** 9
 MAX_SUBGOALS = 10 ** 6
 """The bounds keep every sum the replay forms (tokens, microseconds of latency, costs) far from
 the range of a 64-bit integer, so that no valid trace can make the arithmetic wrap."""
+MAX_TRACE_BYTES = 2 ** 30
+"""The largest trace file a reader takes (1 GiB), refused before it is read: a trace holds one
+episode, which a reader reads whole and decodes in memory (about twice the file's size), so a
+larger file would end in a MemoryError, or in minutes of walking its records. The bundled
+traces are under 100 KB and a 1,600-agent episode a few MB, so the bound leaves a margin of
+hundreds."""
 
 LIMITS: dict[str, dict[str, float]] = {
     "episode": {"step_budget": MAX_STEPS, "seconds_per_step": MAX_SECONDS_PER_STEP,
