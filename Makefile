@@ -57,6 +57,7 @@ figures: $(STAMP)
 bench: $(STAMP)
 	@echo "[ingest] start"; $(PY) -m cachesim.trace.bench $(TRACES); echo "[ingest] end"
 	$(PY) -m cachesim.bench
+	$(PY) -m cachesim.bench_agents
 	$(PY) -m cachesim.sweep.bench --workdir .bench
 
 # The notebooks extra (JupyterLab, nbconvert) and the envs extra (babyai.ipynb records BabyAI

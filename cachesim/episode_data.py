@@ -9,6 +9,7 @@ decision, and the row of a decision also names the task state (``meta[row]``) at
 
 from __future__ import annotations
 
+import bisect
 from collections import namedtuple
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -197,23 +198,7 @@ class EpisodeData:
                     o[2] += to
                     o[3] += lat_us
 
-        event_after = [False] * n
-        ev = ep.events
-        if ev.height:
-            ev_step = np.asarray(ev["step"].to_list(), dtype=np.int64)
-            ev_agent = ev["agent_idx"].to_list()
-            for a in range(n_agents):
-                lo, hi = agent_lo[a], agent_hi[a]
-                if lo == hi:
-                    continue
-                mine = np.sort(ev_step[[x is None or x == a for x in ev_agent]])
-                if mine.size == 0:
-                    continue
-                s = np.asarray(start[lo:hi], dtype=np.int64)
-                nxt = np.append(s[1:], end[hi - 1])
-                cnt = np.searchsorted(mine, nxt, side="right") - np.searchsorted(mine, s, side="right")
-                for i, c in enumerate(cnt.tolist()):
-                    event_after[lo + i] = c > 0
+        event_after = _event_after(ep.events, agent_of, agent_lo, agent_hi, start, end)
 
         type_durs: list[list[int]] = [[] for _ in range(n_types)]
         for t, du in zip(ptype, dur, strict=True):
@@ -329,13 +314,42 @@ def _build_ep(d: EpisodeData, models: tuple[str, str]) -> Ep:
 
 def _pending_row(start: list[int], lo: int, hi: int, step: int) -> int | None:
     """The agent's first decision at or after ``step`` (the one a call issued then produced),
-    or its last decision; None for an agent without decisions."""
+    or its last decision; None for an agent without decisions. (An agent's steps do not
+    decrease, so a binary search finds it.)"""
     if lo == hi:
         return None
-    for r in range(lo, hi):
-        if start[r] >= step:
-            return r
-    return hi - 1
+    return min(bisect.bisect_left(start, step, lo, hi), hi - 1)
+
+
+def _event_after(events: pl.DataFrame, agent_of: list[int], agent_lo: list[int], agent_hi: list[int],
+                 start: list[int], end: list[int]) -> list[bool]:
+    """Per row, whether an environment event aimed at the row's agent (or at no agent) falls in
+    ``(start, next start]`` (the agent's last row: ``(start, end]``).
+
+    One sorted search over all rows, in time linear in rows and events (up to a log factor) for
+    any number of agents: an agent's events and rows are keyed ``agent x span + step``, so that
+    each agent's keys form their own interval; events aimed at no agent are searched once as
+    they are."""
+    n = len(agent_of)
+    if not events.height or not n:
+        return [False] * n
+    s = np.asarray(start, dtype=np.int64)
+    a = np.asarray(agent_of, dtype=np.int64)
+    nxt = np.empty(n, dtype=np.int64)
+    nxt[:-1] = s[1:]
+    last = np.asarray([hi - 1 for lo, hi in zip(agent_lo, agent_hi, strict=True) if hi > lo], dtype=np.int64)
+    nxt[last] = np.asarray(end, dtype=np.int64)[last]
+    ev_step = events["step"].cast(pl.Int64).to_numpy()
+    ev_agent = events["agent_idx"].cast(pl.Int64)
+    aimed = ev_agent.is_not_null().to_numpy()
+    anyone = np.sort(ev_step[~aimed])
+    count = np.searchsorted(anyone, nxt, side="right") - np.searchsorted(anyone, s, side="right")
+    if aimed.any():
+        span = int(max(ev_step.max(), s.max(), nxt.max())) + 2
+        keys = np.sort(ev_agent.to_numpy()[aimed].astype(np.int64) * span + ev_step[aimed])
+        base = a * span
+        count += np.searchsorted(keys, base + nxt, side="right") - np.searchsorted(keys, base + s, side="right")
+    return (count > 0).tolist()
 
 
 def model_ratio(model: str, planner: str, what: str, family: str) -> float:

@@ -833,3 +833,36 @@ def test_12_a_20_gb_file_is_refused_by_every_command_without_reading_it(tmp_path
         huge = next(p for p in why if p in " ".join(command) or p in text)
         assert code != 0 and f"{huge}: " in text and why[huge] in text and "Traceback" not in text, (command, text)
     assert "21,474,836,480 bytes" in results[0][2]
+
+
+# -- 12 (part). Replay preparation is linear in agents: the event flags, by one search ---------
+
+@settings(max_examples=200, deadline=None)
+@given(per_agent=st.lists(st.lists(st.tuples(st.integers(0, 30), st.integers(0, 10)), max_size=6), min_size=1,
+                          max_size=6),
+       events=st.lists(st.tuples(st.integers(0, 250), st.one_of(st.none(), st.integers(0, 5))), max_size=12))
+def test_12_event_flags_equal_the_per_agent_scan(per_agent, events) -> None:
+    """``EpisodeData``'s per-row event flags (one sorted search over all agents, which replaced a
+    scan of every event per agent: quadratic in agents) equal the per-agent definition: an event
+    aimed at the row's agent, or at none, in ``(start, next start]`` (last row: ``(start, end]``)."""
+    from cachesim.episode_data import _event_after
+
+    agent_of, start, end, lo, hi = [], [], [], [], []
+    for a, rows in enumerate(per_agent):
+        lo.append(len(agent_of))
+        step = 0
+        for gap, dur in rows:
+            step += gap
+            agent_of.append(a)
+            start.append(step)
+            end.append(step + dur)
+            step += dur
+        hi.append(len(agent_of))
+    events = [(s, a if a is not None and a < len(per_agent) else None) for s, a in events]
+    frame = pl.DataFrame({"step": [s for s, _ in events], "agent_idx": [a for _, a in events]},
+                         schema={"step": pl.Int64, "agent_idx": pl.Int64})
+    expected = []
+    for r, a in enumerate(agent_of):
+        until = start[r + 1] if r + 1 < hi[a] else end[r]
+        expected.append(any(start[r] < s <= until for s, b in events if b is None or b == a))
+    assert _event_after(frame, agent_of, lo, hi, start, end) == expected
