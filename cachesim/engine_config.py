@@ -1,6 +1,6 @@
 """The engine's modelling choices (:class:`EngineConfig`), in a module of their own.
 
-A plain dataclass that imports nothing but :mod:`cachesim.errors`, so that what only describes
+A plain dataclass that imports nothing but :mod:`cachesim.errors` and :mod:`cachesim.argcheck`, so that what only describes
 a configuration (``cachesim replay --help``'s choices and defaults, a sweep file's checks) does
 not load the engine, whose import compiles or loads numba kernels. :mod:`cachesim.engine`
 re-exports both names; code that replays imports them from there.
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from cachesim.argcheck import check_fields
 from cachesim.errors import ConfigError
 
 BLOCKING_MODES = ("agent", "world")
@@ -37,6 +38,7 @@ class EngineConfig:
     skip_unproductive: bool = True
 
     def __post_init__(self) -> None:
+        check_fields(self, "engine")
         if self.blocking not in BLOCKING_MODES:
             raise ConfigError(f"engine: blocking must be one of {BLOCKING_MODES}; got {self.blocking!r}")
         if self.undo_steps < 0:

@@ -30,6 +30,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from cachesim.argcheck import expect_path
 from cachesim.cachefiles.model import TransitionTable
 from cachesim.errors import CacheFileError, ConfigError
 from cachesim.fileio import write_text_atomic
@@ -302,7 +303,7 @@ class Prefill:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Prefill:
         """Read and validate a prefill file; errors name the file, line and JSON pointer."""
-        p = os.fspath(path)
+        p = os.fspath(expect_path("path", path))
         try:
             with open(p, "rb") as f:
                 raw = f.read()

@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from cachesim.argcheck import expect, expect_path
 from cachesim.errors import ConfigError
 from cachesim.llm_models import MODELS
 
@@ -23,12 +24,16 @@ class PriceTable:
 
     prices: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        expect("prices", self.prices, Mapping, "a mapping of model name -> (USD per 1M input, per 1M output)")
+
     @classmethod
     def default(cls) -> PriceTable:
         return cls({name: (p.price_in_per_m, p.price_out_per_m) for name, p in sorted(MODELS.items())})
 
     def with_prices(self, extra: Mapping[str, tuple[float, float]]) -> PriceTable:
         """A copy with ``extra`` added (or replacing entries of the same name)."""
+        expect("extra", extra, Mapping, "a mapping of model name -> (USD per 1M input, per 1M output)")
         merged = dict(self.prices)
         for name, pair in extra.items():
             merged[str(name)] = _check_pair(name, pair)
@@ -37,6 +42,7 @@ class PriceTable:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> PriceTable:
         """The defaults extended by a JSON file ``{"model": [in_per_m, out_per_m], ...}``."""
+        expect_path("path", path)
         try:
             with open(path, encoding="utf-8") as f:
                 data = json.load(f)

@@ -10,6 +10,7 @@ import difflib
 from collections.abc import Callable, Iterator
 from typing import Generic, TypeVar
 
+from cachesim.argcheck import checked_config
 from cachesim.errors import ConfigError
 
 T = TypeVar("T")
@@ -38,6 +39,10 @@ class Registry(Generic[T]):
             raise ConfigError(f"{self.kind} name must be a non-empty string without surrounding spaces; got {name!r}")
         if name in self._items and not replace:
             raise ConfigError(f"{self.kind} {name!r} is already registered (pass replace=True to override)")
+        if isinstance(obj, type):
+            # a config dataclass: its fields are checked against their declared types when one is
+            # built, so a wrong-typed field is a ConfigError naming it (cachesim.argcheck)
+            obj = checked_config(obj, f"{self.kind} {name!r}")
         self._items[name] = obj
         self.version += 1
 

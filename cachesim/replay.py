@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from cachesim.argcheck import expect, expect_items
 from cachesim.delay import delay_config
 from cachesim.engine import EngineConfig, JobResult, Lane, LaneSet, replay_lanes
 from cachesim.episode_data import EpisodeData
@@ -155,6 +156,10 @@ def plan_lane(strategy: Any = "agenticcache", policy: Any = None, delay: Any = "
               warm: WarmStart | None = None, engine: EngineConfig | None = None, target_model: str | None = None,
               record_events: bool = True) -> Lane:
     """One configuration, resolved: configs from spec strings, the strategy's default policy."""
+    expect("warm", warm, (WarmStart, type(None)), "a WarmStart or None")
+    expect("engine", engine, (EngineConfig, type(None)), "an EngineConfig or None")
+    expect("target_model", target_model, (str, type(None)), "a model name (str) or None")
+    expect("record_events", record_events, bool, "True or False")
     s_cfg = strategy_config(strategy)
     d_cfg = delay_config(delay)
     e_cfg = engine or EngineConfig()
@@ -203,6 +208,9 @@ def replay_many(episodes: EpisodesLike, lanes: list[Lane], *, prices: PriceTable
                 jit: bool | None = None) -> list[Result]:
     """Replay ``episodes`` once per lane (:func:`plan_lane`); each episode goes through the
     kernel once for all lanes, and each lane's result is the one :func:`replay` gives alone."""
+    lanes = expect_items("lanes", lanes, Lane, "Lane values (plan_lane)")
+    expect("prices", prices, (PriceTable, type(None)), "a PriceTable or None")
+    expect("jit", jit, (bool, type(None)), "True, False or None")
     eps = episodes_of(episodes)
     table = prices or PriceTable.default()
     ls = LaneSet(lanes, jit=jit)

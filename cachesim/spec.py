@@ -14,6 +14,7 @@ import typing
 from collections.abc import Mapping
 from typing import Any
 
+from cachesim.argcheck import shown
 from cachesim.errors import ConfigError
 
 
@@ -152,6 +153,8 @@ def resolve_config(registry: Any, spec: Any, overrides: Mapping[str, Any] | None
         if not overrides:
             _RESOLVED[key] = cfg
         return cfg
-    if not dataclasses.is_dataclass(spec) or isinstance(spec, type) or not hasattr(spec, "kernel"):
-        raise ConfigError(f"a {registry.kind} must be a spec string or a registered config dataclass; got {spec!r}")
+    kinds = tuple(c for c in map(registry.get, registry.names()) if isinstance(c, type))
+    if not isinstance(spec, kinds):
+        raise ConfigError(f"a {registry.kind} must be a spec string or a registered {registry.kind} config "
+                          f"({', '.join(c.__name__ for c in kinds)}); got {shown(spec)}")
     return dataclasses.replace(spec, **overrides) if overrides else spec

@@ -28,6 +28,7 @@ from typing import Any
 
 import polars as pl
 
+from cachesim.argcheck import PATH, expect_items
 from cachesim.errors import ConfigError
 from cachesim.prefill import STEP_FIELD, Prefill, SeedEntry, SelectionEntry, Source
 from cachesim.trace import episodes_of, read_episodes
@@ -111,7 +112,7 @@ def _observe(counts: dict[Any, int], ranges: dict[Any, dict[str, list[int]]], ke
 def prefill_from_episodes(episodes: Iterable[Episode], *, per_role: bool = True) -> Prefill:
     """The 2-gram prefill of training episodes (see the module docstring); ``per_role=False``
     pools every agent into role-less entries."""
-    eps = list(episodes)
+    eps = expect_items("episodes", episodes, Episode, "Episode values")
     if not eps:
         raise ConfigError("prefill from episodes: no training episode given")
     counts: dict[tuple[str | None, str | None, str], int] = {}
@@ -226,12 +227,13 @@ def resolve_warm_start(prefill: PrefillLike, order: int) -> WarmStart | None:
         if p.is_file() and p.suffix.lower() == ".json":
             return warm_start_from_prefill(Prefill.load(p), order, source=f"prefill file {p}")
         return warm_start_from_episodes(read_episodes(p), order)
-    items = list(prefill)
+    items = expect_items("prefill", prefill, (Episode, *PATH),
+                         "training Episode values or trace or prefill paths (or a Prefill, a WarmStart)")
     if all(isinstance(x, str | os.PathLike) for x in items) and items and all(
             Path(x).is_file() and Path(x).suffix.lower() == ".json" for x in items):
         return warm_start_from_prefill(Prefill.combine(Prefill.load(x) for x in items), order,
                                        source="prefill files " + ", ".join(map(str, items)))
-    eps = episodes_of(items)
+    eps = episodes_of(items, "prefill")
     if not eps:
         raise ConfigError("prefill: no training episode given")
     return warm_start_from_episodes(eps, order)

@@ -17,6 +17,7 @@ import os
 
 import polars as pl
 
+from cachesim.argcheck import expect_path
 from cachesim.sweep.config import Corpus, SweepPlan, Trial, load_sweep, plan_from_dict
 from cachesim.sweep.run import SweepRun, run_sweep
 from cachesim.sweep.store import ResultStore
@@ -25,7 +26,7 @@ from cachesim.sweep.summary import Summary, summarize
 
 def read_results(out: str | os.PathLike[str], plan: SweepPlan | None = None) -> pl.DataFrame:
     """The rows in a results folder (only those of ``plan``'s trials when given)."""
-    return ResultStore(out).read(plan.trial_ids() if plan is not None else None)
+    return ResultStore(expect_path("out", out)).read(plan.trial_ids() if plan is not None else None)
 
 
 __all__ = [

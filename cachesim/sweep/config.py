@@ -53,6 +53,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cachesim.argcheck import expect, expect_path
 from cachesim.delay import DELAYS
 from cachesim.engine import EngineConfig
 from cachesim.errors import CachesimError, ConfigError
@@ -153,7 +154,7 @@ class SweepPlan:
 
 def load_sweep(path: str | os.PathLike[str]) -> SweepPlan:
     """Read and validate a sweep file; relative paths in it are relative to the file."""
-    p = Path(path)
+    p = Path(expect_path("path", path))
     try:
         doc = tomllib.loads(p.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -166,6 +167,8 @@ def load_sweep(path: str | os.PathLike[str]) -> SweepPlan:
 def plan_from_dict(doc: Mapping[str, Any], *, base_dir: str | os.PathLike[str] = ".", source: str = "<sweep>",
                    default_name: str = "sweep") -> SweepPlan:
     """Validate a sweep given as the decoded TOML document."""
+    expect("doc", doc, Mapping, "the sweep as a mapping (a decoded TOML document)")
+    expect_path("base_dir", base_dir)
     try:
         return _Builder(doc, Path(base_dir).resolve(), default_name).build(source)
     except CachesimError as exc:

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import polars as pl
 
+from cachesim.argcheck import PATH, expect
 from cachesim.errors import ConfigError
 from cachesim.sweep.config import SweepPlan, Trial, load_sweep
 from cachesim.sweep.executors import Executor, cpu_count, make_executor, prestart
@@ -80,6 +81,8 @@ def run_sweep(sweep: SweepPlan | str | os.PathLike[str], out: str | os.PathLike[
     workers' cache). ``chunk`` fixes the trials per task. ``on_result`` is called after each
     task's rows are written.
     """
+    expect("sweep", sweep, (SweepPlan, *PATH), "a SweepPlan or a sweep file path")
+    expect("out", out, (*PATH, type(None)), "a results folder path or None")
     if not isinstance(sweep, SweepPlan):
         if isinstance(executor, str):
             prestart(executor, workers)

@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from cachesim.argcheck import PATH, expect
 from cachesim.errors import CachesimError, ConfigError
 from cachesim.llm_models import ModelPreset, get_model
 from cachesim.seeds import check_seed
@@ -455,6 +456,10 @@ def check_request(profile_name: str, model: str, episodes: int, train_episodes: 
                   continuation: float = CONTINUATION) -> tuple[Any, Any]:
     """The profile and model preset of a :func:`generate` request, after checking it (so that a
     command can refuse a bad request before it writes anything); raises ConfigError."""
+    expect("profile_name", profile_name, str, "a benchmark name (str)")
+    expect("model", model, str, "a model name (str)")
+    expect("episodes", episodes, int, "an integer")
+    expect("train_episodes", train_episodes, int, "an integer")
     check_continuation(continuation)
     from cachesim.synth import get_profile
 
@@ -469,7 +474,7 @@ def generate(profile_name: str, model: str, episodes: int, seed: int, out_dir: s
     episodes (for cache prefill, from a disjoint seed stream) into ``out_dir/train``; evaluation
     episodes that run out of budget are continued to ``continuation`` budgets."""
     profile, preset = check_request(profile_name, model, episodes, train_episodes, continuation)
-    out = Path(out_dir)
+    out = Path(expect("out_dir", out_dir, PATH, "a folder path (str or os.PathLike)"))
     paths = [generate_episode(profile, preset, seed, k, out, "eval", continuation) for k in range(episodes)]
     paths += [generate_episode(profile, preset, seed, k, out / "train", "train") for k in range(train_episodes)]
     return paths

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from cachesim.argcheck import check_fields
 from cachesim.trace.schema import FORMAT_VERSION, LOOP_MODELS
 
 OUTCOMES: tuple[str, ...] = ("completed", "canceled", "failed")
@@ -58,6 +59,9 @@ class Agent:
     id: str
     role: str
 
+    def __post_init__(self) -> None:
+        check_fields(self, "Agent")
+
 
 @dataclass(frozen=True)
 class FieldSpec:
@@ -73,6 +77,7 @@ class FieldSpec:
     description: str = ""
 
     def __post_init__(self) -> None:
+        check_fields(self, "FieldSpec")
         if self.type not in FIELD_TYPES:
             raise ValueError(f"field {self.name!r}: type must be one of {FIELD_TYPES}; got {self.type!r}")
         if self.size_bytes < 0:

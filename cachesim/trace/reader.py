@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from cachesim.argcheck import PATH, expect, expect_items, expect_path
 from cachesim.errors import ConfigError, TraceError, UnsupportedVersionError
 from cachesim.trace import manifest, rules
 from cachesim.trace import schema as S
@@ -450,7 +451,7 @@ def episodes_from_contents(files: Iterable[tuple[str, Contents]], *,
 
 def read_episode(path: str | os.PathLike[str]) -> Episode:
     """Read one episode trace; raises :class:`~cachesim.errors.TraceError` on a bad file."""
-    p = str(path)
+    p = str(expect_path("path", path))
     return episode_from_contents(p, read_contents(p))
 
 
@@ -474,13 +475,15 @@ def without_training(paths: Iterable[Path], training: Iterable[Path]) -> list[Pa
     return [p for p in paths if Path(p).resolve() not in train]
 
 
-def episodes_of(x: Episode | str | os.PathLike[str] | Iterable[Episode | str | os.PathLike[str]]) -> list[Episode]:
-    """Episodes given as Episode values, or as trace files and directories to read (not both)."""
+def episodes_of(x: Episode | str | os.PathLike[str] | Iterable[Episode | str | os.PathLike[str]],
+                what: str = "episodes") -> list[Episode]:
+    """Episodes given as Episode values, or as trace files and directories to read (not both);
+    anything else is a ConfigError naming ``what``."""
     if isinstance(x, Episode):
         return [x]
     if isinstance(x, str | os.PathLike):
         return list(read_episodes(x))
-    items = list(x)
+    items = expect_items(what, x, (Episode, *PATH), "Episode values or trace paths")
     values = [e for e in items if isinstance(e, Episode)]
     if values and len(values) != len(items):
         raise ConfigError("pass either Episode values or trace paths, not both")
@@ -495,8 +498,7 @@ def trace_paths(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]
     the corpus it sits in; name the ``train/`` folder itself to read it). A directory with a
     manifest (:mod:`cachesim.trace.manifest`) must hold exactly the files it lists (unless
     ``check_manifest`` is false: the writer of the manifest, listing what it wrote)."""
-    if isinstance(paths, str | os.PathLike):
-        paths = [paths]
+    paths = [paths] if isinstance(paths, str | os.PathLike) else expect_items("paths", paths, PATH, "trace paths")
     out: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
@@ -526,5 +528,6 @@ def read_episodes(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str
     Directories expand as in :func:`trace_paths`; decoding is batched as in
     :func:`episodes_from_contents`.
     """
+    expect("batch_messages", batch_messages, int, "an integer")
     files = ((str(p), read_contents(str(p))) for p in trace_paths(paths, include_train=include_train))
     yield from episodes_from_contents(files, batch_messages=batch_messages)

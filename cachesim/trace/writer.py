@@ -25,6 +25,7 @@ from typing import Any
 
 from mcap.writer import CompressionType, IndexType, Writer
 
+from cachesim.argcheck import expect, expect_path
 from cachesim.errors import TraceError
 from cachesim.trace import schema as S
 from cachesim.trace.episode import OUTCOMES, US_PER_S, Continuation, EpisodeInfo
@@ -56,7 +57,8 @@ class TraceWriter:
 
     def __init__(self, path: str | os.PathLike[str], info: EpisodeInfo, *, chunk_size: int = 256 * 1024,
                  overwrite: bool = True) -> None:
-        self.path = Path(path)
+        self.path = Path(expect_path("path", path))
+        expect("info", info, EpisodeInfo, "an EpisodeInfo")
         if self.path.exists() and not overwrite:
             raise TraceError(str(self.path), "", "file exists and overwrite=False")
         self.info = info
