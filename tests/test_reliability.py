@@ -288,6 +288,9 @@ BAD_FILES = {
     "latency of 1e12 s": (None, [("/decisions/alice", "d0"), ("/llm_calls/alice", {"latency_s": 1e12})],
                           "latency_s: 1000000000000.0 is greater than the maximum of 86400"),
     "seconds per step": (_rec(seconds_per_step=1e9), [], "seconds_per_step: 1000000000.0 is greater than the maximum"),
+    # 13: validate accepted these and replay crashed
+    "seconds per step NaN": (_rec(seconds_per_step=float("nan")), [], "seconds_per_step: must be a finite number"),
+    "seconds per step infinite": (_rec(seconds_per_step=float("inf")), [], "seconds_per_step: must be a finite number"),
 }
 
 
@@ -866,3 +869,165 @@ def test_12_event_flags_equal_the_per_agent_scan(per_agent, events) -> None:
         until = start[r + 1] if r + 1 < hi[a] else end[r]
         expected.append(any(start[r] < s <= until for s, b in events if b is None or b == a))
     assert _event_after(frame, agent_of, lo, hi, start, end) == expected
+
+
+# -- 13 (part). A wrong-typed argument to the Python API is a cachesim error naming it ----------
+
+_API_CASES = [
+    ("replay-episodes-None", lambda a, ep, p, t: a.replay(None, strategy="sync"), "episodes"),
+    ("replay-episodes-int", lambda a, ep, p, t: a.replay(42, strategy="sync"), "episodes"),
+    ("replay-episodes-list-with-int", lambda a, ep, p, t: a.replay([ep, 42], strategy="sync"), "episodes[1]"),
+    ("replay-episodes-list-with-None", lambda a, ep, p, t: a.replay([None], strategy="sync"), "episodes[0]"),
+    ("replay-episodes-dict", lambda a, ep, p, t: a.replay({"a": ep}, strategy="sync"), "episodes"),
+    ("replay-strategy-int", lambda a, ep, p, t: a.replay(ep, strategy=42), "strategy"),
+    ("replay-strategy-dict", lambda a, ep, p, t: a.replay(ep, strategy={"name": "sync"}), "strategy"),
+    ("replay-strategy-delay-config", lambda a, ep, p, t: a.replay(ep, strategy=a.LognormalDelay()), "strategy"),
+    ("replay-policy-strategy-config", lambda a, ep, p, t: a.replay(ep, policy=a.AgenticCacheStrategyConfig()), "policy"),
+    ("replay-delay-None", lambda a, ep, p, t: a.replay(ep, strategy="sync", delay=None), "delay"),
+    ("replay-delay-policy-config", lambda a, ep, p, t: a.replay(ep, strategy="sync", delay=a.AgenticCacheConfig()),
+     "delay"),
+    ("replay-seed-float", lambda a, ep, p, t: a.replay(ep, strategy="sync", seed=1.5), "seed"),
+    ("replay-prefill-int", lambda a, ep, p, t: a.replay(ep, prefill=42), "prefill"),
+    ("replay-prefill-list-with-int", lambda a, ep, p, t: a.replay(ep, prefill=[ep, 42]), "prefill[1]"),
+    ("replay-prefill-dict", lambda a, ep, p, t: a.replay(ep, prefill={"a": 1}), "prefill"),
+    ("replay-engine-str", lambda a, ep, p, t: a.replay(ep, strategy="sync", engine="world"), "engine"),
+    ("replay-engine-dict", lambda a, ep, p, t: a.replay(ep, strategy="sync", engine={"blocking": "agent"}), "engine"),
+    ("replay-prices-dict", lambda a, ep, p, t: a.replay(ep, strategy="sync", prices={"gpt-5": (1, 2)}), "prices"),
+    ("replay-prices-str", lambda a, ep, p, t: a.replay(ep, strategy="sync", prices="p.json"), "prices"),
+    ("replay-target-model-int", lambda a, ep, p, t: a.replay(ep, strategy="sync", target_model=5), "target_model"),
+    ("replay-target-model-list", lambda a, ep, p, t: a.replay(ep, strategy="sync", target_model=["gpt-5"]),
+     "target_model"),
+    ("replay-record-events-str", lambda a, ep, p, t: a.replay(ep, strategy="sync", record_events="no"),
+     "record_events"),
+    ("replay-jit-str", lambda a, ep, p, t: a.replay(ep, strategy="sync", jit="no"), "jit"),
+    ("replay-jit-int", lambda a, ep, p, t: a.replay(ep, strategy="sync", jit=2), "jit"),
+    ("replay-many-lanes-None", lambda a, ep, p, t: a.replay_many(ep, None), "lanes"),
+    ("replay-many-lanes-list-with-int", lambda a, ep, p, t: a.replay_many(ep, [42]), "lanes[0]"),
+    ("replay-many-lanes-one-lane", lambda a, ep, p, t: a.replay_many(ep, a.plan_lane("sync")), "lanes"),
+    ("plan-lane-warm-episode", lambda a, ep, p, t: a.plan_lane("agenticcache", warm=ep), "warm"),
+    ("plan-lane-engine-str", lambda a, ep, p, t: a.plan_lane("sync", engine="agent"), "engine"),
+    ("plan-lane-seed-str", lambda a, ep, p, t: a.plan_lane("sync", seed="0"), "seed"),
+    ("strategy-config-int-field-str", lambda a, ep, p, t: a.AgenticCacheStrategyConfig(chain_max="5"), "chain_max"),
+    ("strategy-config-float-field-str", lambda a, ep, p, t: a.AgenticCacheStrategyConfig(period_factor="2"),
+     "period_factor"),
+    ("strategy-config-bool-field-str", lambda a, ep, p, t: a.AgenticCacheStrategyConfig(updates="no"), "updates"),
+    ("speculative-config-depth-str", lambda a, ep, p, t: a.SpeculativeConfig(depth="2"), "depth"),
+    ("policy-config-order-str", lambda a, ep, p, t: a.AgenticCacheConfig(order="2"), "order"),
+    ("policy-config-fields-str", lambda a, ep, p, t: a.AgenticCacheConfig(fields="held"), "fields"),
+    ("policy-config-capacity-float", lambda a, ep, p, t: a.AgenticCacheConfig(capacity=2.5), "capacity"),
+    ("delay-config-sigma-str", lambda a, ep, p, t: a.LognormalDelay(sigma="x"), "sigma"),
+    ("delay-config-seconds-list", lambda a, ep, p, t: a.ConstantDelay(seconds=[1]), "seconds"),
+    ("queue-config-slots-str", lambda a, ep, p, t: a.QueueDelay(slots="2"), "slots"),
+    ("engine-config-undo-str", lambda a, ep, p, t: a.EngineConfig(undo_steps="1"), "undo_steps"),
+    ("engine-config-record-events-str", lambda a, ep, p, t: a.EngineConfig(record_events="no"), "record_events"),
+    ("read-episode-None", lambda a, ep, p, t: a.read_episode(None), "path"),
+    ("read-episodes-int", lambda a, ep, p, t: list(a.read_episodes(42)), "paths"),
+    ("read-episodes-list-with-None", lambda a, ep, p, t: list(a.read_episodes([p, None])), "paths[1]"),
+    ("trace-writer-path-int", lambda a, ep, p, t: a.TraceWriter(42, a.make_info()), "path"),
+    ("trace-writer-info-dict", lambda a, ep, p, t: a.TraceWriter(t / "w.mcap", {"benchmark": "x"}), "info"),
+    ("field-spec-size-str", lambda a, ep, p, t: a.FieldSpec("x", "int", "2"), "size_bytes"),
+    ("price-table-list", lambda a, ep, p, t: a.PriceTable([1, 2]), "prices"),
+    ("price-table-with-prices-list", lambda a, ep, p, t: a.PriceTable.default().with_prices([("m", (1, 2))]), "extra"),
+    ("price-table-load-None", lambda a, ep, p, t: a.PriceTable.load(None), "path"),
+    ("prefill-load-int", lambda a, ep, p, t: a.Prefill.load(42), "path"),
+    ("warm-start-int", lambda a, ep, p, t: a.resolve_warm_start(42, 2), "prefill"),
+    ("warm-start-from-episodes-int", lambda a, ep, p, t: a.warm_start_from_episodes([42]), "episodes[0]"),
+    ("run-sweep-None", lambda a, ep, p, t: a.run_sweep(None, t / "o"), "sweep"),
+    ("load-sweep-int", lambda a, ep, p, t: a.load_sweep(42), "path"),
+    ("plan-from-dict-str", lambda a, ep, p, t: a.plan_from_dict("x"), "doc"),
+    ("read-results-int", lambda a, ep, p, t: a.read_results(42), "out"),
+    ("synth-episodes-str", lambda a, ep, p, t: a.generate("tdw-mat", "gpt-5", "2", 0, t / "s"), "episodes"),
+    ("synth-benchmark-int", lambda a, ep, p, t: a.generate(3, "gpt-5", 1, 0, t / "s"), "profile_name"),
+    ("synth-seed-float", lambda a, ep, p, t: a.generate("tdw-mat", "gpt-5", 1, 0.5, t / "s"), "seed"),
+    ("synth-out-None", lambda a, ep, p, t: a.generate("tdw-mat", "gpt-5", 1, 0, None), "out_dir"),
+]
+"""``(id, call(api, ep, path, tmp), the argument the message names)``: each call passes one
+argument of the wrong type (None where one is required, an int for a str, a str for an int, a
+list for a mapping, a mapping for a spec, an object of the wrong class, an Episode list with
+something else in it, a config dataclass with a wrong-typed field). ``api`` holds the public
+names (:func:`_api`), imported when the test runs, not when it is collected."""
+
+
+_API_NAMES = {
+    "cachesim": ("replay",),
+    "cachesim.delay": ("ConstantDelay", "LognormalDelay", "QueueDelay"),
+    "cachesim.engine": ("EngineConfig",),
+    "cachesim.policies.agenticcache": ("AgenticCacheConfig",),
+    "cachesim.prefill": ("Prefill",),
+    "cachesim.pricing": ("PriceTable",),
+    "cachesim.replay": ("plan_lane", "replay_many"),
+    "cachesim.strategies.agenticcache": ("AgenticCacheStrategyConfig",),
+    "cachesim.strategies.speculative": ("SpeculativeConfig",),
+    "cachesim.sweep": ("load_sweep", "plan_from_dict", "read_results", "run_sweep"),
+    "cachesim.synth.generator": ("generate",),
+    "cachesim.trace": ("FieldSpec", "TraceWriter", "read_episode", "read_episodes"),
+    "cachesim.warmstart": ("resolve_warm_start", "warm_start_from_episodes"),
+    "tracefactory": ("make_info",),
+}
+
+
+def _api():  # noqa: ANN202 - a namespace of the public API
+    import importlib
+    import types
+
+    return types.SimpleNamespace(**{name: getattr(importlib.import_module(module), name)
+                                    for module, names in _API_NAMES.items() for name in names})
+
+
+@pytest.fixture(scope="module")
+def api_env(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201 - (api, episode, its path)
+    path = write_small(tmp_path_factory.mktemp("api") / "e0.mcap")
+    api = _api()
+    return api, api.read_episode(path), path
+
+
+@pytest.mark.parametrize(("call", "argument"), [c[1:] for c in _API_CASES], ids=[c[0] for c in _API_CASES])
+def test_13_a_wrong_typed_api_argument_is_a_cachesim_error_naming_it(call, argument: str, api_env,
+                                                                     tmp_path: Path) -> None:
+    from cachesim.errors import CachesimError
+
+    with pytest.raises(CachesimError) as info:
+        call(*api_env, tmp_path)
+    message = str(info.value)
+    assert re.search(rf"(^|[ '(]){re.escape(argument)}($|[:' ])", message), message
+    assert "expected" in message or "must be" in message, message
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- 13 (part). OS errors name the path; results parts reach the disk before they are named ------
+
+def test_13_events_naming_a_folder_and_a_prefill_symlink_loop_are_errors(small: Path, tmp_path: Path,
+                                                                         capsys) -> None:
+    folder = tmp_path / "events-here"
+    folder.mkdir()
+    assert main(["replay", str(small), "--strategy", "sync", "--events", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert f"--events {folder}: is a folder" in err and "Traceback" not in err
+    loop = tmp_path / "loop"
+    loop.symlink_to(loop)
+    assert main(["replay", str(small), "--strategy", "agenticcache", "--prefill", str(loop)]) == 2
+    err = capsys.readouterr().err
+    assert f"error: {loop}: no such file or directory" in err and "RuntimeError" not in err
+
+
+def test_13_a_results_part_is_fsynced_before_it_is_renamed(tmp_path: Path, monkeypatch) -> None:
+    import os
+
+    from cachesim.sweep import ResultStore
+
+    synced: list[str] = []
+    real_fsync, real_replace = os.fsync, os.replace
+
+    def fsync(fd: int) -> None:
+        synced.append(os.readlink(f"/proc/self/fd/{fd}"))
+        real_fsync(fd)
+
+    def replace(src, dst) -> None:  # noqa: ANN001
+        if Path(dst).name.startswith("part-"):
+            assert str(Path(src).resolve()) in synced, (src, synced)
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    monkeypatch.setattr(os, "replace", replace)
+    part = ResultStore(tmp_path).write(pl.DataFrame({"trial_id": ["a"], "episode": [0], "x": [1.0]}))
+    assert part.exists() and synced
