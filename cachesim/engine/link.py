@@ -49,7 +49,8 @@ def refcounted(fn: types.FunctionType) -> bool:
     job's arrays, which they borrow (:mod:`.borrow`), and skip an atomic increment and decrement
     per array read. A module without the declaration (a user's plug-in) is compiled with it.
     A function decorated with ``numba.njit`` keeps its own options (the policies mark their
-    hooks ``_nrt=False`` that way)."""
+    hooks ``_nrt=False`` that way). Every copy states its choice: numba would otherwise let a
+    callee inherit its caller's."""
     names = sys.modules[fn.__module__].__dict__.get("REFCOUNTED")
     return names is None or fn.__name__ in names
 
@@ -98,8 +99,7 @@ class _Linker:
 
                 opts = dict(getattr(fn, "targetoptions", {})) if _is_dispatcher(fn) else {}
                 opts.pop("nopython", None)
-                if not _is_dispatcher(fn) and not refcounted(py):
-                    opts["_nrt"] = False
+                opts.setdefault("_nrt", _is_dispatcher(fn) or refcounted(py))
                 f = numba.njit(**opts)(f)
             hit = self.copies[id(py)] = f
         return hit
