@@ -312,14 +312,18 @@ measurements before the loop models."""
 
 
 def ensure_paper_corpus(work: Path) -> Path:
-    """The paper-sized corpus (``cachesim synth --preset paper``, seed 0), generated once."""
+    """The paper-sized corpus (``cachesim synth --preset paper``, seed 0), generated once per
+    generator version (a corpus of an older generator is written afresh)."""
+    from cachesim.synth.generator import GENERATOR_VERSION
+
     root = work / "paper"
     stamp = root / ".complete"
-    if not stamp.is_file():
+    want = f"paper seed 0 generator {GENERATOR_VERSION}\n"
+    if not stamp.is_file() or stamp.read_text() != want:
         shutil.rmtree(root, ignore_errors=True)
         subprocess.run([sys.executable, "-m", "cachesim.cli", "synth", "--preset", "paper", "--seed", "0", "--out",
                         str(root)], check=True, capture_output=True)
-        stamp.write_text("paper seed 0\n")
+        stamp.write_text(want)
     return root
 
 
@@ -340,7 +344,7 @@ def bench_moonshot(work: Path, scales: int = 250, workers: int = 2) -> list[tupl
     print(f"[moonshot] end: {elapsed:.1f} s", file=sys.stderr, flush=True)
     import polars as pl
 
-    decisions = int(pl.read_parquet(out)["decisions"].sum())
+    decisions = int(pl.read_parquet(out / "*.parquet")["decisions"].sum())
     shutil.rmtree(out, ignore_errors=True)
     if res.ran != len(plan.trials):
         raise RuntimeError(f"moonshot ran {res.ran} of {len(plan.trials)} trials")
