@@ -134,3 +134,17 @@ def test_replayed_sync_equals_the_wall_clock_the_trace_records() -> None:
             wall = ep.info.wall_clock_us
             assert wall is not None, ep.info.episode_id
             assert round(lat * 1_000_000) == wall, ep.info.episode_id
+
+
+def test_only_modules_that_declare_it_compile_without_reference_counting() -> None:
+    # the engine's and built-in plug-ins' functions that allocate keep reference counting, the
+    # others go without (cachesim.engine.link.refcounted); a user's module without the
+    # declaration keeps it everywhere (test_policies' user policy takes an array view)
+    from cachesim.engine import link, loop
+    from cachesim.strategies import agenticcache, sync
+    import test_policies
+
+    assert not link.refcounted(loop.decide) and not link.refcounted(loop.query)
+    assert link.refcounted(loop.new_job) and link.refcounted(loop.run_lanes)
+    assert link.refcounted(sync.alloc) and not link.refcounted(agenticcache.on_answer)
+    assert link.refcounted(test_policies.size)

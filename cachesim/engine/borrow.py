@@ -10,17 +10,21 @@ reads. This module is not part of the compiled kernel (:mod:`.link` links the mo
 
 from __future__ import annotations
 
+from llvmlite import ir
 from numba.core import cgutils, imputils
 from numba.core.datamodel import default_manager, models
-from numba.core.runtime.nrtdynmod import _meminfo_struct_type
 from numba.core.typing.templates import AttributeTemplate, infer_getattr
+
+_MEMINFO = ir.LiteralStructType([cgutils.intp_t, cgutils.voidptr_t, cgutils.voidptr_t, cgutils.voidptr_t,
+                                 cgutils.intp_t])
+"""numba's ``NRT_MemInfo``: reference count, destructor, its argument, data pointer, size."""
 
 
 def _payload(context, builder, typ, val):
     """The fields of a struct held by reference, read through its MemInfo's data pointer as
     ``NRT_MemInfo_data_fast`` does, without requiring the runtime."""
     meminfo = cgutils.create_struct_proxy(typ)(context, builder, value=val).meminfo
-    mi = builder.bitcast(meminfo, _meminfo_struct_type.as_pointer())
+    mi = builder.bitcast(meminfo, _MEMINFO.as_pointer())
     data = builder.load(cgutils.gep(builder, mi, 0, 3))
     valtype = typ.get_data_type()
     data = builder.bitcast(data, context.data_model_manager[valtype].get_value_type().as_pointer())

@@ -10,7 +10,7 @@ every module it was built from, so it compiles once per install and per combinat
 changed source compiles afresh.
 
 Reference counting: see :func:`refcounted`; without it a replay of the bundled corpus ran
-about 1.6 times slower in the kernel (2026-12-17).
+1.4 to 1.6 times slower in the kernel (sync, agenticcache; 2026-12-17).
 """
 
 from __future__ import annotations
