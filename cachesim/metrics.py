@@ -29,10 +29,10 @@ polars frames are built only when read.
 from __future__ import annotations
 
 import math
-from itertools import accumulate
-from types import SimpleNamespace
 from collections.abc import Sequence
 from functools import cached_property
+from itertools import accumulate
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np

@@ -140,9 +140,10 @@ def test_only_modules_that_declare_it_compile_without_reference_counting() -> No
     # the engine's and built-in plug-ins' functions that allocate keep reference counting, the
     # others go without (cachesim.engine.link.refcounted); a user's module without the
     # declaration keeps it everywhere (test_policies' user policy takes an array view)
+    import test_policies
+
     from cachesim.engine import link, loop
     from cachesim.strategies import agenticcache, sync
-    import test_policies
 
     assert not link.refcounted(loop.decide) and not link.refcounted(loop.query)
     assert link.refcounted(loop.new_job) and link.refcounted(loop.run_lanes)

@@ -28,6 +28,7 @@ from numba import types
 from numba.experimental import structref
 
 from cachesim.draws import S_DURATIONS, S_STRATEGY, Draws, uniform
+from cachesim.engine.borrow import register_borrowing
 from cachesim.engine.heap import pop, push
 from cachesim.engine.layout import (
     ACTIVE,
@@ -64,7 +65,6 @@ from cachesim.engine.layout import (
     Q,
     S,
 )
-from cachesim.engine.borrow import register_borrowing
 from cachesim.engine.refs import EpRef
 from cachesim.episode_data import EP_BUDGET, EP_N_TYPES, EP_SPS, R
 
