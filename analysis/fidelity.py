@@ -667,7 +667,8 @@ def _mechanisms(f: Fidelity) -> list[str]:
             f"are {float(pa['tokens_vs_sync'].min()):.2f}-{float(pa['tokens_vs_sync'].max()):.2f}x sync's at "
             f"{float(pa['latency_vs_sync'].min()):.2f}-{float(pa['latency_vs_sync'].max()):.2f}x its latency; "
             f"speculative calls both a draft ({strategy_config('speculative').draft_model}) and the planner at "
-            "every decision: "
+            "every decision (under COHERENT's loop, every decision with a recorded call, after the oracle's), "
+            "and a rollback wastes both: "
             f"{float(sp['tokens_vs_sync'].min()):.2f}-{float(sp['tokens_vs_sync'].max()):.2f}x the tokens at "
             f"{float(sp['latency_vs_sync'].min()):.2f}-{float(sp['latency_vs_sync'].max()):.2f}x the latency.")
         L.append("")
