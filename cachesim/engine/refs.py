@@ -7,9 +7,9 @@ replay. Held by reference, the episode costs one reference however many arrays i
 call passes one pointer instead of every field of every array. :func:`cachesim.engine.loop.run_lanes`
 builds it from the namedtuple it is given; the plain-Python kernel uses the namedtuple itself
 (:mod:`cachesim.engine.link` puts it in place of this name). A hook that receives the episode
-(a delay model's ``sample``) therefore needs reference counting: it cannot be compiled with
-``_nrt=False``. The draws stay a namedtuple, as the policies' hooks that take them are compiled
-without reference counting.
+(a delay model's ``sample``) may be compiled without reference counting all the same: it then
+reads the fields without taking a reference (:mod:`cachesim.engine.borrow`). The draws stay a
+namedtuple, as the policies' hooks that take them are compiled without reference counting.
 """
 
 from __future__ import annotations
