@@ -124,6 +124,7 @@ def _per_episode(r: cachesim.Result) -> dict[str, float]:
         "latency_s": t["latency_s"] / n, "tokens": (t["input_tokens"] + t["output_tokens"]) / n,
         "success": t["success_rate"], "cost_usd": t["cost_usd"] / n, "hit_rate": t["hit_rate"],
         "llm_calls": t["llm_calls"] / n, "decisions": t["decisions"] / n, "skipped": t.get("skipped", 0) / n,
+        "reordered": t.get("reordered", 0) / n,
         "at_budget": float(r.episodes["budget_exhausted"].mean()), "wait_s": t["wait_s"] / n,
         "wasted_steps": t["wasted_steps"] / n, "misses": t["misses"] / n,
     }
@@ -602,16 +603,21 @@ def _mechanisms(f: Fidelity) -> list[str]:
     up = others.filter(pl.col("success_pts_vs_sync") > 1e-9)
     unprod = [cells[k]["unproductive_share"] for k in cells]
     skipped = float(ac["skipped"].mean()) if "skipped" in ac.columns else float("nan")
+    reo = {b: float(ac.filter(pl.col("benchmark") == b)["reordered"].mean()) for b in dict.fromkeys(ac["benchmark"])}
     tb = st.filter(pl.col("strategy") == TEXTBOOK)
     L.append(
-        "**The cached strategies follow the reference, with one exception.** The replay takes the trace as the "
+        "**The cached strategies follow the reference, with two exceptions.** The replay takes the trace as the "
         "correct path: a hit runs the reference's next decision sooner, a wrong plan is pure waste, and under the "
         "synchronous loop the environment waits for no step during the reference's own LLM waits. "
         f"The traces mark {100 * min(unprod):.0f}-{100 * max(unprod):.0f} % of their decisions unproductive "
-        "(rejected or failed actions, waits, refused tries, wasted turns). The exception is that imperfect "
+        "(rejected or failed actions, waits, refused tries, wasted turns). The first exception is that imperfect "
         "reference (issue 11 item 2, `EngineConfig.skip_unproductive`): a cache hit or draft that is the agent's "
         "next productive plan serves that decision and skips the unproductive ones before it, with their steps "
-        f"and calls (AgenticCache skips {skipped:.1f} decisions per episode on average here); and a failed "
+        f"and calls (AgenticCache skips {skipped:.1f} decisions per episode on average here). The second is "
+        "another order (`EngineConfig.reorder`, `docs/model.md`): a plan of one of the agent's later productive "
+        "decisions before its next sub-goal serves that decision out of order (AgenticCache, per episode: "
+        + ", ".join(f"{b} {v:.1f}" for b, v in reo.items()) + "); a sub-goal is never credited out of order. "
+        "And a failed "
         "episode's trace continues its planner past the budget (trace format 1.3, `docs/model.md`, Success), so a "
         "strategy that gets through the reference in fewer steps finishes tasks the recorded planner did not. Over "
         f"the {others.height} non-sync results above, success rises against the replayed sync in "

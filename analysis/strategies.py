@@ -61,7 +61,8 @@ def table2(results: Mapping[Key, Result]) -> pl.DataFrame:
 
 def hit_miss_frame(results: Mapping[Key, Result], variant: str = "agenticcache") -> pl.DataFrame:
     """Per (benchmark, model) of ``variant``: decisions, right hits, wrong hits, misses, their
-    shares, the mean fallback latency (s, mean wait per miss) and its 10th/90th percentiles over
+    shares and the share of the other decisions (an LLM answer that arrived earlier and was kept
+    for the decision: neither a hit nor a miss), the mean fallback latency (s, mean wait per miss) and its 10th/90th percentiles over
     misses (from the event log)."""
     rows = []
     for (bench, model, var), r in results.items():
@@ -77,6 +78,7 @@ def hit_miss_frame(results: Mapping[Key, Result], variant: str = "agenticcache")
             "right_hit_share": t["right_hits"] / dec if dec else 0.0,
             "wrong_hit_share": t["wrong_hits"] / dec if dec else 0.0,
             "miss_share": t["misses"] / dec if dec else 0.0,
+            "answer_share": (dec - t["right_hits"] - t["wrong_hits"] - t["misses"]) / dec if dec else 0.0,
             "fallback_latency_s": t["fallback_latency_s"],
             "fallback_p10_s": float(np.percentile(waits, 10)) if waits.size else None,
             "fallback_p90_s": float(np.percentile(waits, 90)) if waits.size else None,
@@ -106,7 +108,8 @@ def figure8(frame: pl.DataFrame, *, title: str = "Figure 8: cache hits and misse
     for ax in (a, b):
         ax.tick_params(axis="x", labelsize=7)
     bottom = np.zeros(len(xs))
-    parts = (("right_hit_share", "hit, right plan"), ("wrong_hit_share", "hit, wrong plan"), ("miss_share", "miss"))
+    parts = (("right_hit_share", "hit, right plan"), ("wrong_hit_share", "hit, wrong plan"), ("miss_share", "miss"),
+             ("answer_share", "kept LLM answer"))
     for k, (col, label) in enumerate(parts):
         v = 100 * frame[col].to_numpy()
         a.bar(xs, v, 0.75, bottom=bottom, label=label, color=COLORS[k + 1], hatch=HATCHES[k],
@@ -115,7 +118,7 @@ def figure8(frame: pl.DataFrame, *, title: str = "Figure 8: cache hits and misse
     a.set_ylim(0, 100)
     a.set_ylabel("share of decisions (%)")
     a.set_title("(a) hit/miss breakdown", loc="left")
-    a.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncols=3, frameon=False)
+    a.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncols=4, frameon=False)
     mean = frame["fallback_latency_s"].to_numpy()
     lo = frame["fallback_p10_s"].fill_null(float("nan")).to_numpy()
     hi = frame["fallback_p90_s"].fill_null(float("nan")).to_numpy()

@@ -29,6 +29,9 @@ class EngineConfig:
     (a cache hit, a draft) that is the agent's next productive reference plan, with only
     unproductive decisions before it, serves that decision and skips them, their steps and their
     calls (``docs/model.md``, the imperfect reference); off, it is a wrong plan (the first rule).
+    ``reorder``: such a plan that matches neither may serve, out of order, a later productive
+    decision of the agent before its next sub-goal (``docs/model.md``, another order); off, it
+    is a wrong plan.
     """
 
     blocking: str = "world"
@@ -36,6 +39,7 @@ class EngineConfig:
     record_events: bool = True
     max_events: int = 50_000_000
     skip_unproductive: bool = True
+    reorder: bool = True
 
     def __post_init__(self) -> None:
         check_fields(self, "engine")

@@ -248,6 +248,10 @@ class R(IntEnum):
     ORACLE_CALLS = 11
     """Of ``N_CALLS``, the calls of a central oracle (purpose ``oracle``)."""
     ORACLE_LAT_US = 12
+    SEG_END = 13
+    """The agent's next decision after this one that earns a sub-goal, if this one earns none and
+    there is one; else this row + 1: the decisions in between may be served out of order
+    (``EngineConfig.reorder``)."""
 
 
 N_R = len(R)
@@ -287,6 +291,15 @@ def _build_ep(d: EpisodeData, models: tuple[str, str]) -> Ep:
                 k = r
             nxt[r] = k
     rows[:, R.NEXT_PRODUCTIVE] = nxt
+    seg = np.arange(1, n + 1, dtype=np.int64)
+    for lo, hi in zip(d.agent_lo, d.agent_hi, strict=True):
+        g = -1
+        for r in range(hi - 1, lo - 1, -1):
+            if d.subgoals[r] > 0:
+                g = r
+            elif g > r:
+                seg[r] = g
+    rows[:, R.SEG_END] = seg
     if d.oracle:
         rows[:, R.ORACLE_CALLS] = [o[0] for o in d.oracle]
         rows[:, R.ORACLE_LAT_US] = [o[3] for o in d.oracle]

@@ -326,7 +326,9 @@ class Metrics:
         return pl.concat(parts) if parts else _empty_events()
 
     def plans_frame(self) -> pl.DataFrame:
-        """One row per executed plan (undo periods as ``(undo)``)."""
+        """One row per executed plan (undo periods as ``(undo)``); ``row``: the reference decision
+        a right plan served (the pending one, unless it served a later one out of order), else the
+        decision pending while it ran."""
         parts = []
         for i, r in enumerate(self.results):
             p = r.pl

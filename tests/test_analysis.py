@@ -193,14 +193,15 @@ def test_table2_numbers_are_the_results(strat) -> None:
 def test_figure8_breakdown(strat) -> None:
     f = strategies.hit_miss_frame(strat)
     assert f.height == len(BENCHMARKS) * len(MODELS)
-    shares = f["right_hit_share"] + f["wrong_hit_share"] + f["miss_share"]
+    shares = f["right_hit_share"] + f["wrong_hit_share"] + f["miss_share"] + f["answer_share"]
     assert shares.to_list() == pytest.approx([1.0] * f.height)
+    assert f["answer_share"].min() >= 0
     for b, m, fb in f.select("benchmark", "model", "fallback_latency_s").iter_rows():
         assert fb == strat[(b, m, "agenticcache")].totals["fallback_latency_s"]
     fig = strategies.figure8(f)
     _check_readable(fig, "Figure 8")
     a, b = fig.axes
-    assert len(a.patches) == 3 * f.height and len(b.patches) == f.height
+    assert len(a.patches) == 4 * f.height and len(b.patches) == f.height
     assert "%" in a.get_ylabel() and "(s)" in b.get_ylabel()
     with pytest.raises(ConfigError, match="no result of variant 'nope'"):
         strategies.hit_miss_frame(strat, "nope")

@@ -339,3 +339,30 @@ def test_a_hit_on_the_next_productive_plan_skips_the_unproductive_decisions_befo
     old = replay(ep, **kw, engine=EngineConfig(skip_unproductive=False)).totals
     assert old["skipped"] == 0 and old["wrong_hits"] == 1 and old["steps"] > 5
     assert replay(ep, strategy="sync").totals["steps"] == 15
+
+
+def test_a_plan_of_a_later_decision_before_the_next_sub_goal_serves_it_out_of_order(tmp_path: Path) -> None:
+    from cachesim.policies import Seed, WarmStart
+
+    # the reference runs x, y, then z (a sub-goal); a cache that predicts y first serves y's
+    # decision out of order, then x (still pending), then z: the reference's steps, no call, and
+    # y is passed without a step when the reference reaches it
+    plans = [("x", 5, {"held": 0}, 0, 2.0, 100, 10, True), ("y", 3, {"held": 0}, 0, 2.0, 100, 10, True),
+             ("z", 2, {"held": 0}, 1, 2.0, 100, 10, True)]
+    ep = write_episode(tmp_path / "o.mcap", {"a": plans})
+    warm = WarmStart(order=2, seeds=(Seed(None, (None,), "y", 5, {}), Seed(None, ("y",), "x", 5, {}),
+                                     Seed(None, ("x",), "z", 5, {})))
+    kw = dict(strategy="agenticcache:updates=false,replacement=false,loop=textbook", prefill=warm, delay="recorded")
+    r = replay(ep, **kw)
+    t = r.totals
+    assert t["reordered"] == 1 and t["right_hits"] == 3 and t["wrong_hits"] == 0
+    assert t["steps"] == 10 and t["wasted_steps"] == 0 and t["llm_calls"] == 0 and t["success_rate"] == 1.0
+    assert r.summary["reference_done"].to_list() == [3]
+    plans_run = r.plans.sort("start")
+    assert plans_run["plan_type"].to_list() == ["y", "x", "z"] and plans_run["row"].to_list() == [1, 0, 2]
+    old = replay(ep, **kw, engine=EngineConfig(reorder=False)).totals
+    assert old["reordered"] == 0 and old["wrong_hits"] >= 1 and old["steps"] > 10
+    # a decision that earns a sub-goal is never served out of order: z predicted first is wrong
+    warm_z = WarmStart(order=2, seeds=(Seed(None, (None,), "z", 5, {}),))
+    t = replay(ep, **{**kw, "prefill": warm_z}).totals
+    assert t["reordered"] == 0 and t["wrong_hits"] >= 1

@@ -153,7 +153,7 @@ BAD = [
     (lambda d: d["delay"][0].update(scale=-1), "delay[0].scale = -1"),
     (lambda d: d.update(engine={"blocking": "all"}), "engine.blocking = \"all\": engine: blocking must be one of"),
     (lambda d: d.update(engine={"record_events": True}),
-     "engine.record_events: unknown option of engine (valid: blocking, max_events, skip_unproductive, undo_steps)"),
+     "engine.record_events: unknown option of engine (valid: blocking, max_events, reorder, skip_unproductive, undo_steps)"),
     (lambda d: d.update(delay={"name": "queue", "base": "lognormal", "slots": [2, 0]}), "delay.slots = 0: queue delay: slots must be between 1 and 100000"),
     (lambda d: d.update(delay={"name": "queue", "base": ["lognormal", "queue"], "slots": 2}),
      "delay.base = \"queue\": queue delay: base must not itself be a queue"),

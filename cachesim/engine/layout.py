@@ -89,6 +89,9 @@ class A(IntEnum):
     CUR_KIND = 10
     LAST_EV = 11
     N_EXEC = 12
+    PROW = 13
+    """The reference decision the running plan serves (``PRIGHT``); the pending one unless the
+    plan serves a later decision out of order (``E.REORDER``)."""
 
 
 N_A = len(A)
@@ -123,16 +126,18 @@ class C(IntEnum):
     MISMATCHES = 23
     ROLLBACKS = 24
     ROWS_DONE = 25
+    """Reference decisions the agent finished (set at the end)."""
     SKIPPED = 26
     """Unproductive reference decisions skipped by running the next productive plan early."""
-    """Reference decisions the agent finished (set at the end)."""
+    REORDERED = 27
+    """Reference decisions served out of order, ahead of the pending one (``E.REORDER``)."""
 
 
 N_C = len(C)
 
 EXTRA_COUNTERS: tuple[str, ...] = (
     "confirmations", "corrections", "replacements", "prefetch_stale", "prefetch_late", "mismatches", "rollbacks",
-    "skipped",
+    "skipped", "reordered",
 )
 """Strategy counters reported as metric columns (0 where a strategy does not use them), in the
 order of their :class:`C` columns."""
@@ -178,6 +183,9 @@ class E(IntEnum):
     """The episode's LLM calls are served one at a time, in the order they are issued."""
     SKIP = 5
     """A plan the reference did not choose may serve the agent's next productive decision."""
+    REORDER = 6
+    """A plan the reference did not choose may serve a later productive decision of the agent's
+    current sub-goal, out of order."""
 
 
 N_E = len(E)

@@ -76,7 +76,7 @@ REFCOUNTED = ("new_job", "run_lanes")
 """The functions here that allocate; the others are compiled without reference counting
 (:func:`cachesim.engine.link.refcounted`)."""
 
-JOB_FIELDS = ("S", "A", "C", "HS", "HW", "Q", "EX", "EV", "PL", "tmp", "top", "ep", "eki", "dr",
+JOB_FIELDS = ("S", "A", "C", "HS", "HW", "Q", "EX", "EV", "PL", "tmp", "top", "RD", "ep", "eki", "dr",
               "ss", "sd", "ski", "skf", "ps", "pd", "pki", "pkf", "ds", "dki", "dkf")
 
 
@@ -160,7 +160,7 @@ def log_plan(j, a, start, end, why):
         need(j, H.PLANS)
         return
     j.PL[n, 0] = a
-    j.PL[n, 1] = j.A[a, A.PENDING]
+    j.PL[n, 1] = j.A[a, A.PROW] if j.A[a, A.PRIGHT] else j.A[a, A.PENDING]
     j.PL[n, 2] = j.A[a, A.PTYPE]
     j.PL[n, 3] = j.A[a, A.PRIGHT]
     j.PL[n, 4] = start
@@ -171,10 +171,11 @@ def log_plan(j, a, start, end, why):
 
 # ---- actions for strategies -------------------------------------------------------------
 
-def _start_plan(j, a, t, right, duration):
+def _start_plan(j, a, t, right, duration, row):
     s = step_now(j)
     j.A[a, A.PTYPE] = t
     j.A[a, A.PRIGHT] = right
+    j.A[a, A.PROW] = row
     j.A[a, A.PSTART] = s
     j.A[a, A.PEND] = s + duration
     n = j.A[a, A.N_EXEC]
@@ -189,7 +190,7 @@ def _start_plan(j, a, t, right, duration):
 def run_reference(j, a):
     """Start agent ``a``'s pending reference plan (a right plan) now, for its recorded duration."""
     r = j.A[a, A.PENDING]
-    _start_plan(j, a, j.ep.R[r, R.PTYPE], 1, j.ep.R[r, R.DUR])
+    _start_plan(j, a, j.ep.R[r, R.PTYPE], 1, j.ep.R[r, R.DUR], r)
 
 
 def run_wrong(j, a, t, duration):
@@ -201,32 +202,61 @@ def run_wrong(j, a, t, duration):
         duration = j.ep.TD_VAL[lo + np.int64(uniform(j.dr, S_DURATIONS) * nd)]
     if duration < 1:
         duration = 1
-    _start_plan(j, a, t, 0, duration)
+    _start_plan(j, a, t, 0, duration, -1)
     return duration
 
 
 def serves(j, a, t):
     """The reference decision a plan of type ``t`` started now serves: the pending one if ``t``
     is its plan; else, with ``E.SKIP``, the agent's next productive decision if every decision
-    before it is unproductive and ``t`` is its plan (running it skips them); else -1 (a wrong
-    plan)."""
+    before it is unproductive and ``t`` is its plan (running it skips them); else, with
+    ``E.REORDER``, if ``t`` is executable at the pending decision, the first productive decision
+    of type ``t`` not yet served before the agent's next sub-goal (``R.SEG_END``; none if the
+    pending decision earns one itself): served out of order (:func:`out_of_order`); else -1 (a
+    wrong plan)."""
     r = j.A[a, A.PENDING]
-    if t == j.ep.R[r, R.PTYPE]:
+    R_ = j.ep.R
+    if t == R_[r, R.PTYPE]:
         return r
+    end = j.A[a, A.ROW_END]
     if j.eki[E.SKIP]:
-        nxt = j.ep.R[r, R.NEXT_PRODUCTIVE]
-        if nxt > r and nxt < j.A[a, A.ROW_END] and j.ep.R[nxt, R.PTYPE] == t:
+        nxt = next_open(j, a, r)
+        if nxt > r and nxt < end and R_[nxt, R.PTYPE] == t:
             return nxt
+    if j.eki[E.REORDER] and (R_[r, R.AVAIL] >> t) & 1:
+        for k in range(r + 1, R_[r, R.SEG_END]):
+            if R_[k, R.PTYPE] == t and R_[k, R.NEXT_PRODUCTIVE] == k and not j.RD[k]:
+                return k
     return -1
 
 
+def next_open(j, a, r):
+    """The agent's first productive decision at or after ``r`` not yet served out of order (its
+    ``ROW_END`` if none)."""
+    end = j.A[a, A.ROW_END]
+    k = j.ep.R[r, R.NEXT_PRODUCTIVE]
+    while k < end and j.RD[k]:
+        k = j.ep.R[k + 1, R.NEXT_PRODUCTIVE] if k + 1 < end else end
+    return k
+
+
+def out_of_order(j, a, row):
+    """Whether ``row`` (:func:`serves`) is served ahead of the agent's pending decision, which
+    stays pending (rather than skipping the unproductive decisions before it)."""
+    return row > next_open(j, a, j.A[a, A.PENDING])
+
+
 def run_served(j, a, row):
-    """Start the reference plan of ``row`` (:func:`serves`), skipping the agent's unproductive
-    decisions before it."""
+    """Start the reference plan of ``row`` (:func:`serves`): out of order, or skipping the
+    agent's unproductive decisions before it."""
+    if out_of_order(j, a, row):
+        _start_plan(j, a, j.ep.R[row, R.PTYPE], 1, j.ep.R[row, R.DUR], row)
+        return
     r = j.A[a, A.PENDING]
-    if row > r:
-        j.C[a, C.SKIPPED] += row - r
-        j.A[a, A.PENDING] = row
+    for k in range(r, row):
+        if not j.RD[k]:
+            j.C[a, C.SKIPPED] += 1
+    j.A[a, A.PENDING] = row
     run_reference(j, a)
 
 
@@ -350,7 +380,7 @@ def run_reference_instantly(j, a):
     """Start ``a``'s pending reference plan now and end it at this step boundary, in no step:
     its step ran outside the step budget (a rollback's extra environment step)."""
     r = j.A[a, A.PENDING]
-    _start_plan(j, a, j.ep.R[r, R.PTYPE], 1, 0)
+    _start_plan(j, a, j.ep.R[r, R.PTYPE], 1, 0, r)
 
 
 def wait_for(j, a, q, how):
@@ -545,16 +575,24 @@ def plan_end(j, a):
     end = j.A[a, A.PEND]
     log_plan(j, a, start, end, END_DONE)
     j.A[a, A.PTYPE] = -1
-    if right:
+    if right and j.A[a, A.PROW] != j.A[a, A.PENDING]:
+        j.C[a, C.RIGHT_STEPS] += end - start
+        j.RD[j.A[a, A.PROW]] = 1
+        j.C[a, C.REORDERED] += 1
+        S_on_plan_end(j, a, True)
+    elif right:
         r = j.A[a, A.PENDING]
         j.C[a, C.RIGHT_STEPS] += end - start
         j.C[a, C.SUBGOALS] += j.ep.R[r, R.SUBGOALS]
-        j.A[a, A.PENDING] = r + 1
+        r += 1
+        while r < j.A[a, A.ROW_END] and j.RD[r]:
+            r += 1
+        j.A[a, A.PENDING] = r
         S_on_plan_end(j, a, True)
-        if r + 1 >= j.A[a, A.ROW_END]:
+        if r >= j.A[a, A.ROW_END]:
             finish_agent(j, a)
             return
-        g = j.ep.R[r + 1, R.GAP]
+        g = j.ep.R[r, R.GAP]
         if g > 0:
             idle(j, a, g, False)
             return
@@ -712,6 +750,7 @@ def new_job(ep, eki, hint, U, Z, sd, ski, skf, pd, pki, pkf, dki, dkf):
     ps = P_alloc(pd, pki, pkf, n_agents, hint[H.POLICY])
     ds = D_alloc(dki, dkf, n_agents)
     return Job(st, ag, counters, hs, hw, qs, ex, evs, pls, np.zeros(8, dtype=np.int64), np.zeros(6, dtype=np.int64),
+               np.zeros(ep.R.shape[0], dtype=np.int8),
                ep, eki, dr,
                ss, sd, ski, skf, ps, pd, pki, pkf, ds, dki, dkf)
 

@@ -246,7 +246,7 @@ class LaneSet:
         ls = [self.lanes[i] for i in g.lanes]
         eki = np.array([[ln.engine.blocking == "world", ln.engine.undo_steps, ln.engine.record_events,
                          ln.engine.max_events, bool(getattr(ln.strategy, "serial_calls", False)),
-                         ln.engine.skip_unproductive] for ln in ls],
+                         ln.engine.skip_unproductive, ln.engine.reorder] for ln in ls],
                        dtype=np.int64)
         sk = [_pack(g.smod, ln.strategy) for ln in ls]
         pk = [_pack(g.pmod, ln.policy) for ln in ls] if g.pmod.__name__ != NO_POLICY else [_pack(g.pmod, None)] * len(ls)

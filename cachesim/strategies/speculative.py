@@ -143,7 +143,7 @@ F_NONE, F_REF, F_TARGET, F_NOW = range(4)
 (after an irreversible mismatch), or run the reference in no step (a joint rollback's target)."""
 HN = 16
 """Plans remembered per agent for a joint rollback."""
-H_NQ, H_BEFORE, H_SERVED, H_EXEC, H_DUR = range(5)
+H_NQ, H_BEFORE, H_SERVED, H_EXEC, H_DUR, H_AHEAD = range(6)
 
 SpecData = namedtuple("SpecData", ["masks"])
 """``masks[0]``: the ``still`` plan types, ``masks[1]``: the ``irreversible`` ones (bit masks)."""
@@ -225,7 +225,7 @@ def alloc(sd, ski, skf, n_agents):
     g = np.zeros(N_M + 2, dtype=np.int64)
     g[G_HOLD] = -1
     return SpecState(st, np.zeros((n_agents, 2, ski[K_DEPTH] + 1), dtype=np.int64),
-                     np.zeros((n_agents, HN, 5), dtype=np.int64), g)
+                     np.zeros((n_agents, HN, 6), dtype=np.int64), g)
 
 
 def begin(j):
@@ -242,7 +242,7 @@ def _note(j, a, before, served):
     n = ss.s[a, X_HN]
     if n == HN:
         for k in range(HN - 1):
-            for c in range(5):
+            for c in range(6):
                 ss.hist[a, k, c] = ss.hist[a, k + 1, c]
         n -= 1
     ss.hist[a, n, H_NQ] = j.S[S.N_Q]
@@ -250,6 +250,7 @@ def _note(j, a, before, served):
     ss.hist[a, n, H_SERVED] = served
     ss.hist[a, n, H_EXEC] = j.A[a, A.N_EXEC] - 1
     ss.hist[a, n, H_DUR] = j.A[a, A.PEND] - j.A[a, A.PSTART]
+    ss.hist[a, n, H_AHEAD] = served >= 0 and j.A[a, A.PROW] != j.A[a, A.PENDING]
     ss.s[a, X_HN] = n + 1
 
 
@@ -483,6 +484,7 @@ def _undo(j, b, q):
     for i in range(n - 1, k - 1, -1):
         before = ss.hist[b, i, H_BEFORE]
         served = ss.hist[b, i, H_SERVED]
+        ahead = ss.hist[b, i, H_AHEAD]
         if j.A[b, A.PTYPE] != -1 and j.A[b, A.N_EXEC] - 1 == ss.hist[b, i, H_EXEC]:
             interrupt(j, b)
         elif served >= 0:
@@ -490,8 +492,13 @@ def _undo(j, b, q):
             j.C[b, C.RIGHT_STEPS] -= d
             j.C[b, C.WRONG_STEPS] += d
             j.C[b, C.SUBGOALS] -= j.ep.R[served, R.SUBGOALS]
-        if served > before:
-            j.C[b, C.SKIPPED] -= served - before
+            if ahead:
+                j.RD[served] = 0
+                j.C[b, C.REORDERED] -= 1
+        if not ahead:
+            for row in range(before, served):
+                if not j.RD[row]:
+                    j.C[b, C.SKIPPED] -= 1
         j.A[b, A.PENDING] = before
     ss.s[b, X_HN] = k
     return n - k
