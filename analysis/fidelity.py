@@ -12,7 +12,8 @@ embedded as :data:`cachesim.synth.calibration.TABLE2_SYNC`):
    (:mod:`cachesim.synth.calibration`) and by ``cachesim.replay(..., strategy="sync",
    delay="recorded")``, with ratios and the targets (latency and tokens within 1.25x, success
    within 10 points);
-2. *strategies*: sync, parallel, speculative and agenticcache (warm start from ``train/``) under
+2. *strategies*: sync, parallel, speculative and agenticcache (warm start from the gpt-5 folder's
+   ``train/``, as the artifact's prefills) under
    the ``recorded`` and ``lognormal`` delay models, each beside the measured baseline and the
    replayed sync, and the mean over cells beside the paper's headline for AgenticCache;
 3. *mechanisms*: the facts (counted on the corpus and the replays) that explain the differences.
@@ -458,8 +459,9 @@ def render(f: Fidelity) -> str:
         "others: the share of episodes that succeeded), cost in USD and the hit rate (hits / decisions; only "
         "AgenticCache has a cache). *x measured*: the ratio to the measured sync baseline of section 1; *x sync*: "
         "to the replayed sync of the same delay model; *pts*: the success difference in points. AgenticCache is "
-        "warm-started from each folder's `train/` episodes; every strategy runs with its defaults "
-        "(`docs/model.md`).")
+        "warm-started from the training episodes of the benchmark's gpt-5 folder, for every planner model, as the "
+        "artifact's prefills come from GPT-5 baseline runs (`shared/artifact/MECHANICS.md` 1.5, 2.5, 3.5; "
+        "`analysis.runs.Bundle.prefill_from`); every strategy runs with its defaults (`docs/model.md`).")
     L.append("")
     L.append("### Mean over cells against the paper's headline (AgenticCache)")
     L.append("")

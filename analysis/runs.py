@@ -52,11 +52,16 @@ class Bundle:
     """The evaluation and training episodes of a trace bundle, loaded once per folder.
 
     ``limit`` / ``train_limit``: use only the first episodes of each folder (by file name).
+    ``prefill_from``: the planner model whose training episodes warm-start every model's folder
+    of a benchmark, as the artifact does (its prefills come from GPT-5 baseline runs for every
+    planner model: ``MECHANICS.md`` 1.5, 2.5, 3.5); None, or a benchmark without that model's
+    training episodes: each folder's own ``train/``.
     """
 
     root: Path
     limit: int | None = None
     train_limit: int | None = None
+    prefill_from: str | None = "gpt-5"
     _eval: dict[tuple[str, str], list[Episode]] = field(default_factory=dict, repr=False)
     _train: dict[tuple[str, str], list[Episode]] = field(default_factory=dict, repr=False)
     _warm: dict[tuple[str, str, int], WarmStart | None] = field(default_factory=dict, repr=False)
@@ -91,11 +96,20 @@ class Bundle:
             self._train[key] = trace_set(self.root, benchmark, model).episodes("train", self.train_limit)
         return self._train[key]
 
+    def prefill_model(self, benchmark: str, model: str) -> str:
+        """The model whose training episodes warm-start ``benchmark``'s ``model`` folder
+        (``prefill_from`` if that folder has training episodes, else ``model``)."""
+        src = self.prefill_from
+        if src is None or src == model or not (self.root / benchmark / src).is_dir() or not self.train(benchmark, src):
+            return model
+        return src
+
     def warm_start(self, benchmark: str, model: str, order: int = 2) -> WarmStart | None:
-        """The warm start built from the folder's training episodes (None if it has none)."""
-        key = (benchmark, model, order)
+        """The warm start of ``benchmark``'s ``model`` folder: built from the training episodes of
+        :meth:`prefill_model` (None if it has none)."""
+        key = (benchmark, self.prefill_model(benchmark, model), order)
         if key not in self._warm:
-            train = self.train(benchmark, model)
+            train = self.train(benchmark, key[1])
             self._warm[key] = resolve_warm_start(list(train), order) if train else None
         return self._warm[key]
 

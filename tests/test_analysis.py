@@ -101,6 +101,17 @@ def test_bundle_orders_like_the_paper(bundle: Bundle) -> None:
         Bundle(Path("/nonexistent-bundle"))
 
 
+def test_every_model_is_warm_started_from_the_gpt5_training_episodes_as_in_the_artifact(bundle_root: Path) -> None:
+    b = Bundle(bundle_root)
+    assert b.prefill_model("tdw-cook", "gpt-5-nano") == "gpt-5"
+    assert b.warm_start("tdw-cook", "gpt-5-nano") is b.warm_start("tdw-cook", "gpt-5")
+    own = Bundle(bundle_root, prefill_from=None)
+    assert own.prefill_model("tdw-cook", "gpt-5-nano") == "gpt-5-nano"
+    assert own.warm_start("tdw-cook", "gpt-5-nano") != own.warm_start("tdw-cook", "gpt-5")
+    # a benchmark without the named model's folder falls back to the folder's own episodes
+    assert Bundle(bundle_root, prefill_from="gpt-4").prefill_model("tdw-cook", "gpt-5-nano") == "gpt-5-nano"
+
+
 # -- Figure 4 and the locality table ------------------------------------------------------------
 
 def test_figure4_published_golden(artifact: Path) -> None:
