@@ -682,15 +682,30 @@ def _mechanisms(f: Fidelity) -> list[str]:
         L.append("")
 
     rows = []
+    inside, above, below = [], [], []
     for b in ac["benchmark"].unique(maintain_order=True).to_list():
         g = ac.filter(pl.col("benchmark") == b)
         lo, hi = PAPER_HIT_RATES.get(b, (None, None))
         paper = "-" if lo is None else (f"{100 * lo:.0f}-{100 * hi:.0f} %" if hi is not None else f">= {100 * lo:.0f} %")
-        rows.append([b, f"{100 * float(g['hit_rate'].min()):.0f}-{100 * float(g['hit_rate'].max()):.0f} %", paper])
+        rlo, rhi = float(g["hit_rate"].min()), float(g["hit_rate"].max())
+        rows.append([b, f"{100 * rlo:.0f}-{100 * rhi:.0f} %", paper])
+        if lo is not None:
+            (below if rlo < lo else above if hi is not None and rhi > hi else inside).append(b)
     L.append("**Hit rates** of AgenticCache (over models and both delay models) beside the paper's Figure 8a "
              "(`shared/artifact/README.md`):")
     L.append("")
     L.append(_table(["benchmark", "replay", "paper"], rows, "lrr"))
+    L.append("")
+    L.append(
+        f"Within the published range: {', '.join(inside) or 'none'}; above it: {', '.join(above) or 'none'}; below "
+        f"it: {', '.join(below) or 'none'}. The lookups follow each artifact's cache (`docs/model.md`, Loop models): "
+        "COMBO's has no range filter at all, COHERENT's conditions on the state and falls back to the unconditioned "
+        "table, CoELA's falls back to every transition and then to a random plan. A hit rate above the published "
+        "one says that the synthetic traces' plan sequences are more regular than the real runs' (the task models "
+        "of `cachesim/synth/` choose by the benchmark's rules, e.g. COOK's prompt rules), or that Figure 8a counts "
+        "differently: its exact definition "
+        "of a hit (per decision or per step; whether a step that runs an arrived LLM answer counts) is not "
+        "published; the replay counts per decision, a decision that runs a kept answer being neither.")
     L.append("")
     L.extend(_sensitivity(f))
     L.append(f"Regenerate with `make figures` (or `python -m analysis.fidelity {f.corpus_label}`); the paper-sized "

@@ -172,7 +172,7 @@ class ReadableNgramCache:
             return float(count)
         return conf / k if k else 1.0
 
-    def predict(self, agent: int, ctx: int, row: int, exclude: int = 0, relax: bool = False) -> int:
+    def predict(self, agent: int, ctx: int, row: int, exclude: int = 0, relax: int = 0) -> int:
         c = self.cache_of[agent]
         allowed = (self.data.avail[row] if self.cfg.respect_available else self.data.all_types_mask) & ~exclude
         best: Entry | None = None
@@ -181,10 +181,10 @@ class ReadableNgramCache:
         ties = 0
         total = 0
         for e in sorted(self.caches[c].get(ctx, []), key=lambda e: e.next):
-            if not (allowed >> e.next) & 1 or not (relax or self._admits(e, row)):
+            if not (allowed >> e.next) & 1 or not (relax != 0 or self._admits(e, row)):
                 continue
             s = self._score(c, e.next, e.count)
-            if self.cfg.candidates == "cache" and not relax:
+            if self.cfg.candidates == "cache" and relax != 1:
                 self.ncand[c][e.next] += 1
             total += e.count
             if s > best_score or (s == best_score and e.count > best_count):
@@ -195,7 +195,7 @@ class ReadableNgramCache:
                     best = e
         if best is not None and self.cfg.min_share and best.count < self.cfg.min_share * total:
             best = None
-        if self.cfg.candidates == "available" and not relax:
+        if self.cfg.candidates == "available" and relax != 1:
             for t in self.data.avail_types[row]:
                 self.ncand[c][t] += 1
         if best is None:

@@ -84,8 +84,8 @@ class Hooks:
     def executed(self, a: int, t: int) -> None:
         self.h["executed"](self.ps, self.pd, self.ki, a, t)
 
-    def predict(self, a: int, ctx: int, row: int, exclude: int = 0, relax: bool = False) -> int:
-        return int(self.h["predict"](self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude, int(relax)))
+    def predict(self, a: int, ctx: int, row: int, exclude: int = 0, relax: int = 0) -> int:
+        return int(self.h["predict"](self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude, relax))
 
     def confirm(self, a: int, ctx: int, row: int, t: int) -> None:
         self.h["confirm"](self.ps, self.pd, self.ki, self.kf, a, ctx, row, t)
@@ -156,7 +156,7 @@ def scenarios(draw):
     mod = (n_types + 1) ** (order - 1)
     ops = []
     for _ in range(draw(st.integers(1, 40))):
-        kind = draw(st.sampled_from(["executed", "predict", "predict", "predict", "relaxed", "confirm", "correct",
+        kind = draw(st.sampled_from(["executed", "predict", "predict", "predict", "relaxed", "unfiltered", "confirm", "correct",
                                      "insert", "insert"]))
         a = draw(st.integers(0, n_agents - 1))
         ctx = None if draw(st.integers(0, 3)) else draw(st.integers(0, mod - 1))
@@ -204,8 +204,8 @@ def run_scenario(data, warm, cfg, ops, useed) -> list[int]:
             if kind == "executed":
                 hooks.executed(a, t)
                 oracle.executed(a, t)
-            elif kind in ("predict", "relaxed"):
-                relax = kind == "relaxed"
+            elif kind in ("predict", "relaxed", "unfiltered"):
+                relax = {"predict": 0, "relaxed": 1, "unfiltered": 2}[kind]
                 got = hooks.predict(a, ctx, row, ex, relax)
                 assert got == oracle.predict(a, ctx, row, ex, relax)
                 out.append(got)

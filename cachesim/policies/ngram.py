@@ -378,9 +378,10 @@ def error(ps):
 @njit(_nrt=False)
 def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
     """The best admitted, executable entry of ``ctx`` for decision ``row`` (types in the bit
-    mask ``exclude`` are not candidates): its plan type, or -1 (a miss). ``relax``: a second
-    lookup after a miss, in which ranges admit every state; it repeats the lookup before it, so
-    it counts no candidacy."""
+    mask ``exclude`` are not candidates): its plan type, or -1 (a miss). ``relax``: 0, ranges
+    filter; 1, a second lookup after a miss, in which ranges admit every state (it repeats the
+    lookup before it, so it counts no candidacy); 2, a lookup in which ranges admit every state
+    (a cache without range filters)."""
     ei = ps.ei
     lo = ps.lo
     hi = ps.hi
@@ -405,7 +406,7 @@ def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
             t = ei[e, E_NEXT]
             if (am >> t) & 1:
                 ok = True
-                if not relax and ei[e, E_OBS] >= min_obs:
+                if relax == 0 and ei[e, E_OBS] >= min_obs:
                     for i in range(nf):
                         x = M[row, i]
                         if x < lo[e, i] or x > hi[e, i]:
@@ -422,7 +423,7 @@ def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
                         sc = nconf[c, t] / k if k else 1.0
                     else:
                         sc = float(score_fn(cnt, nconf[c, t], k))
-                    if not by_available and not relax:
+                    if not by_available and relax != 1:
                         ncand[c, t] = k + 1
                     total += cnt
                     if sc > bs or (sc == bs and cnt > bc):
@@ -437,7 +438,7 @@ def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
             e = ei[e, E_LINK]
         if best != -1 and min_share != 0.0 and ei[best, E_COUNT] < min_share * total:
             best = -1
-    if by_available and not relax:
+    if by_available and relax != 1:
         for j in range(pd.cand_off[row], pd.cand_off[row + 1]):
             ncand[c, pd.cand_types[j]] += 1
     if best == -1:

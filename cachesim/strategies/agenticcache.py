@@ -3,11 +3,15 @@
 How the agent's loop runs around the cache is the **loop model** (``loop``; default: the one
 the trace names, ``docs/model.md``, Loop models): ``textbook`` is the paper's text, ``coela``,
 ``combo`` and ``coherent`` the artifact's TDW-MAT, TDW-COOK/GAME and BEHAVIOR-1K agents
-(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for nine knobs, each of
+(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for ten knobs, each of
 which may be set on its own:
 
 * ``fallback``: after a lookup finds nothing, ``unfiltered`` looks again ignoring the state
-  filters (CoELA's cache tries every transition from the last plan type); ``none`` does not.
+  filters (CoELA's cache tries every transition from the last plan type; COHERENT's falls back
+  from its context-conditioned table to the unconditioned one); ``none`` does not.
+* ``ranges``: ``filter``, a lookup admits an entry only where the state is within its ranges
+  (the paper; CoELA); ``ignore``, the cache has no range filter at all (COMBO's lookup filters
+  only by executability).
 * ``miss``: what a decision the cache cannot answer does. ``block``: the agent waits for a
   blocking LLM query (or for its background query in flight about the same decision,
   ``reuse_inflight``), the environment pausing meanwhile under ``blocking="world"``, and runs
@@ -157,6 +161,7 @@ REQUERIES = ("after_plan", "alternate", "always")
 ORACLES = ("none", "chains")
 ALL_WAITS = ("first", "every")
 LOWERS = ("drop", "never")
+RANGES = ("filter", "ignore")
 MISS_BLOCK, MISS_RANDOM, MISS_WAIT = range(3)
 UPD_PERIODIC, UPD_BACK_TO_BACK = range(2)
 STALE_DROP, STALE_RUN = range(2)
@@ -165,21 +170,24 @@ REQ_AFTER_PLAN, REQ_ALTERNATE, REQ_ALWAYS = range(3)
 ORACLE_NONE, ORACLE_CHAINS = range(2)
 ALLWAIT_FIRST, ALLWAIT_EVERY = range(2)
 LOWER_DROP, LOWER_NEVER = range(2)
-LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery", "oracle", "all_wait", "lower")
+RANGES_FILTER, RANGES_IGNORE = range(2)
+LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery", "oracle", "all_wait", "lower", "ranges")
 LOOP_DEFAULTS: dict[str, tuple[str, ...]] = {
-    "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan", "none", "first", "drop"),
-    "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan", "none", "first", "drop"),
-    "combo": ("none", "wait", "back_to_back", "run", "next", "alternate", "none", "every", "never"),
-    "coherent": ("none", "wait", "back_to_back", "run", "next", "always", "chains", "first", "never"),
+    "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan", "none", "first", "drop", "filter"),
+    "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan", "none", "first", "drop",
+              "filter"),
+    "combo": ("none", "wait", "back_to_back", "run", "next", "alternate", "none", "every", "never", "ignore"),
+    "coherent": ("unfiltered", "wait", "back_to_back", "run", "next", "always", "chains", "first", "never",
+                 "filter"),
 }
 """Each loop model's values of :data:`LOOP_KNOBS` (``docs/model.md``, Loop models)."""
-_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES, ORACLES, ALL_WAITS, LOWERS)
+_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES, ORACLES, ALL_WAITS, LOWERS, RANGES)
 N_M = len(LOOP_KNOBS)
 (K_UPDATES, K_REPLACEMENT, K_PERIOD, K_CONFIRM_SUPP, K_CORRECT_SUPP, K_REUSE, K_EXECUTED_CTX,
  K_EXCLUDE, K_MODES) = range(9)
 """``ski[K_MODES + i]``: the value of ``LOOP_KNOBS[i]`` (-1: the episode's loop model's), then
 ``ski[K_MODES + N_M + N_M * m + i]``: loop model ``m``'s."""
-M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY, M_ORACLE, M_ALL_WAIT, M_LOWER = range(9)
+M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY, M_ORACLE, M_ALL_WAIT, M_LOWER, M_RANGES = range(10)
 K_CHAIN_MAX = K_MODES + N_M * (1 + len(LOOP_MODELS))
 F_PERIOD_FACTOR = 0
 ORACLE_Q = 3
@@ -230,6 +238,7 @@ class AgenticCacheStrategyConfig:
     oracle: str = "loop"
     all_wait: str = "loop"
     lower: str = "loop"
+    ranges: str = "loop"
     chain_max: int = 5
     first: str = "loop"
 
@@ -461,8 +470,9 @@ def on_decision(j, a):
         _run(j, a, ctx, t)
         _back_to_back(j, a)
         return
-    t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, 0)
-    if t == -1 and ss.m[M_FALLBACK]:
+    relax = 2 if ss.m[M_RANGES] == RANGES_IGNORE else 0
+    t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, relax)
+    if t == -1 and ss.m[M_FALLBACK] and relax == 0:
         t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, 1)
     if t != -1:
         log_decision(j, a, K_RIGHT if serves(j, a, t) >= 0 else K_WRONG, t)
