@@ -160,10 +160,10 @@ class ReadableNgramCache:
             return True
         return all(lo <= x <= hi for lo, x, hi in zip(e.lo, self.state[row], e.hi, strict=True))
 
-    def _score(self, c: int, t: int, count: int) -> float:
+    def _score(self, c: int, t: int, count: int, by_count: bool = False) -> float:
         k = self.ncand[c][t]
         conf = self.nconf[c][t]
-        scoring = self.cfg.scoring
+        scoring = "C" if by_count else self.cfg.scoring
         if callable(scoring):
             return float(scoring(count, conf, k))
         if scoring == "C*I":
@@ -173,6 +173,8 @@ class ReadableNgramCache:
         return conf / k if k else 1.0
 
     def predict(self, agent: int, ctx: int, row: int, exclude: int = 0, relax: int = 0) -> int:
+        by_count = bool(relax & 4)
+        relax &= 3
         c = self.cache_of[agent]
         allowed = (self.data.avail[row] if self.cfg.respect_available else self.data.all_types_mask) & ~exclude
         best: Entry | None = None
@@ -183,7 +185,7 @@ class ReadableNgramCache:
         for e in sorted(self.caches[c].get(ctx, []), key=lambda e: e.next):
             if not (allowed >> e.next) & 1 or not (relax != 0 or self._admits(e, row)):
                 continue
-            s = self._score(c, e.next, e.count)
+            s = self._score(c, e.next, e.count, by_count)
             if self.cfg.candidates == "cache" and relax != 1:
                 self.ncand[c][e.next] += 1
             total += e.count

@@ -113,6 +113,10 @@ def _score(count: int, n_conf: int, n_cand: int) -> float:
     return float((count + n_conf) % 3) - 0.5 * (n_cand > 4)
 
 
+LOOKUPS = {"predict": 0, "relaxed": 1, "unfiltered": 2, "by_count": 4, "relaxed_by_count": 5, "unfiltered_by_count": 6}
+"""``predict``'s ``relax`` for each kind of lookup (``cachesim.policies.base.RELAX_REPEAT``...)."""
+
+
 @st.composite
 def scenarios(draw):
     n_types = draw(st.sampled_from([1, 2, 3, 3, 4]))
@@ -156,8 +160,9 @@ def scenarios(draw):
     mod = (n_types + 1) ** (order - 1)
     ops = []
     for _ in range(draw(st.integers(1, 40))):
-        kind = draw(st.sampled_from(["executed", "predict", "predict", "predict", "relaxed", "unfiltered", "confirm", "correct",
-                                     "insert", "insert"]))
+        kind = draw(st.sampled_from(["executed", "predict", "predict", "predict", "relaxed", "unfiltered", "by_count",
+                                     "relaxed_by_count", "unfiltered_by_count", "confirm", "correct", "insert",
+                                     "insert"]))
         a = draw(st.integers(0, n_agents - 1))
         ctx = None if draw(st.integers(0, 3)) else draw(st.integers(0, mod - 1))
         ex = draw(st.integers(0, (1 << n_types) - 1)) if draw(st.integers(0, 2)) == 0 else 0
@@ -204,8 +209,8 @@ def run_scenario(data, warm, cfg, ops, useed) -> list[int]:
             if kind == "executed":
                 hooks.executed(a, t)
                 oracle.executed(a, t)
-            elif kind in ("predict", "relaxed", "unfiltered"):
-                relax = {"predict": 0, "relaxed": 1, "unfiltered": 2}[kind]
+            elif kind in LOOKUPS:
+                relax = LOOKUPS[kind]
                 got = hooks.predict(a, ctx, row, ex, relax)
                 assert got == oracle.predict(a, ctx, row, ex, relax)
                 out.append(got)

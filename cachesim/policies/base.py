@@ -10,8 +10,9 @@ A policy (a plan cache) is a frozen config dataclass registered in :data:`POLICI
 ``alloc(pd, ki, kf, n_agents, hint)``  fresh caches of one job (the warm start loaded)
 ``context(ps, agent)``           the agent's n-gram context (an int the policy defines)
 ``executed(ps, pd, ki, agent, t)``    the agent started a plan of type ``t``
-``predict(ps, pd, ki, kf, dr, agent, ctx, row, exclude)``  a plan type id, or :data:`MISS`;
-                                 types in the bit mask ``exclude`` are not candidates
+``predict(ps, pd, ki, kf, dr, agent, ctx, row, exclude, relax)``  a plan type id, or
+                                 :data:`MISS`; types in the bit mask ``exclude`` are not
+                                 candidates; ``relax``: how to look up (:data:`RELAX_REPEAT`...)
 ``confirm(..., agent, ctx, row, t)``, ``correct(..., agent, ctx, row, answer, wrong)``,
 ``insert(..., agent, ctx, row, t)``   learning from LLM answers
 ``size(ps, agent)``, ``error(ps)``    entries held; 1 when the job needs a larger ``hint``
@@ -26,6 +27,14 @@ from cachesim.registry import Registry
 
 MISS = -1
 """What ``predict`` returns when the cache has no candidate."""
+
+RELAX_REPEAT, RELAX_NO_RANGES, RELAX_BY_COUNT = 1, 2, 4
+"""``predict``'s ``relax``, chosen by the strategy's loop model: 0, the policy's own lookup;
+:data:`RELAX_REPEAT`, a second lookup after a miss that ignores the state filters and counts no
+statistics (it repeats the first); :data:`RELAX_NO_RANGES`, a lookup that ignores the state
+filters and counts statistics as the first does (a cache without range filters); plus the flag
+:data:`RELAX_BY_COUNT`: rank the candidates by count alone. A policy without filters or ranking
+may ignore it."""
 
 POLICIES: Registry[type] = Registry("policy")
 """Policy name -> its config dataclass."""

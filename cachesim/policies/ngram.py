@@ -64,6 +64,7 @@ from cachesim.draws import S_POLICY, uniform
 from cachesim.episode_data import EpisodeData
 from cachesim.errors import ConfigError
 from cachesim.policies.agenticcache import CANDIDATES, EVICTIONS, SCORINGS, AgenticCacheConfig
+from cachesim.policies.base import RELAX_BY_COUNT
 from cachesim.prefill import STEP_FIELD
 from cachesim.warmstart import WarmStart
 
@@ -378,17 +379,19 @@ def error(ps):
 @njit(_nrt=False)
 def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
     """The best admitted, executable entry of ``ctx`` for decision ``row`` (types in the bit
-    mask ``exclude`` are not candidates): its plan type, or -1 (a miss). ``relax``: 0, ranges
-    filter; 1, a second lookup after a miss, in which ranges admit every state (it repeats the
-    lookup before it, so it counts no candidacy); 2, a lookup in which ranges admit every state
-    (a cache without range filters)."""
+    mask ``exclude`` are not candidates): its plan type, or -1 (a miss). ``relax``
+    (:data:`cachesim.policies.base.RELAX_REPEAT`...): 0, ranges filter; 1, a second lookup after
+    a miss, in which ranges admit every state (it repeats the lookup before it, so it counts no
+    candidacy); 2, a lookup in which ranges admit every state (a cache without range filters);
+    with the flag 4, candidates rank by count alone (``scoring="C"``)."""
     ei = ps.ei
     lo = ps.lo
     hi = ps.hi
     nconf = ps.nconf
     ncand = ps.ncand
     M = pd.M
-    mode = ki[KI_MODE]
+    mode = MODE_C if relax & RELAX_BY_COUNT else ki[KI_MODE]
+    relax &= RELAX_BY_COUNT - 1
     min_obs = ki[KI_MIN_OBS]
     by_available = ki[KI_BY_AVAILABLE]
     min_share = kf[KF_MIN_SHARE]

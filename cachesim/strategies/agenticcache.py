@@ -3,7 +3,7 @@
 How the agent's loop runs around the cache is the **loop model** (``loop``; default: the one
 the trace names, ``docs/model.md``, Loop models): ``textbook`` is the paper's text, ``coela``,
 ``combo`` and ``coherent`` the artifact's TDW-MAT, TDW-COOK/GAME and BEHAVIOR-1K agents
-(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for ten knobs, each of
+(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for eleven knobs, each of
 which may be set on its own:
 
 * ``fallback``: after a lookup finds nothing, ``unfiltered`` looks again ignoring the state
@@ -12,6 +12,8 @@ which may be set on its own:
 * ``ranges``: ``filter``, a lookup admits an entry only where the state is within its ranges
   (the paper; CoELA); ``ignore``, the cache has no range filter at all (COMBO's lookup filters
   only by executability).
+* ``ranking``: how a lookup ranks its candidates: by the ``policy``'s scoring, or by ``count``
+  alone (CoELA's ``access()`` regroups its candidates by raw count and discards the weight).
 * ``miss``: what a decision the cache cannot answer does. ``block``: the agent waits for a
   blocking LLM query (or for its background query in flight about the same decision,
   ``reuse_inflight``), the environment pausing meanwhile under ``blocking="world"``, and runs
@@ -142,6 +144,7 @@ from cachesim.engine.loop import (
 )
 from cachesim.episode_data import EP_BUDGET, EP_LOOP, EP_MEDIAN_DUR, R
 from cachesim.errors import ConfigError
+from cachesim.policies.base import RELAX_BY_COUNT, RELAX_NO_RANGES, RELAX_REPEAT
 from cachesim.strategies.base import STRATEGIES, check_loop_knobs, pack_loop_knobs
 from cachesim.trace.schema import LOOP_MODELS
 
@@ -162,6 +165,7 @@ ORACLES = ("none", "chains")
 ALL_WAITS = ("first", "every")
 LOWERS = ("drop", "never")
 RANGES = ("filter", "ignore")
+RANKINGS = ("policy", "count")
 MISS_BLOCK, MISS_RANDOM, MISS_WAIT = range(3)
 UPD_PERIODIC, UPD_BACK_TO_BACK = range(2)
 STALE_DROP, STALE_RUN = range(2)
@@ -171,23 +175,28 @@ ORACLE_NONE, ORACLE_CHAINS = range(2)
 ALLWAIT_FIRST, ALLWAIT_EVERY = range(2)
 LOWER_DROP, LOWER_NEVER = range(2)
 RANGES_FILTER, RANGES_IGNORE = range(2)
-LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery", "oracle", "all_wait", "lower", "ranges")
+RANK_POLICY, RANK_COUNT = range(2)
+LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery", "oracle", "all_wait", "lower", "ranges",
+              "ranking")
 LOOP_DEFAULTS: dict[str, tuple[str, ...]] = {
-    "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan", "none", "first", "drop", "filter"),
+    "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan", "none", "first", "drop", "filter",
+                 "policy"),
     "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan", "none", "first", "drop",
-              "filter"),
-    "combo": ("none", "wait", "back_to_back", "run", "next", "alternate", "none", "every", "never", "ignore"),
+              "filter", "count"),
+    "combo": ("none", "wait", "back_to_back", "run", "next", "alternate", "none", "every", "never", "ignore",
+              "policy"),
     "coherent": ("unfiltered", "wait", "back_to_back", "run", "next", "always", "chains", "first", "never",
-                 "filter"),
+                 "filter", "policy"),
 }
 """Each loop model's values of :data:`LOOP_KNOBS` (``docs/model.md``, Loop models)."""
-_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES, ORACLES, ALL_WAITS, LOWERS, RANGES)
+_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES, ORACLES, ALL_WAITS, LOWERS, RANGES, RANKINGS)
 N_M = len(LOOP_KNOBS)
 (K_UPDATES, K_REPLACEMENT, K_PERIOD, K_CONFIRM_SUPP, K_CORRECT_SUPP, K_REUSE, K_EXECUTED_CTX,
  K_EXCLUDE, K_MODES) = range(9)
 """``ski[K_MODES + i]``: the value of ``LOOP_KNOBS[i]`` (-1: the episode's loop model's), then
 ``ski[K_MODES + N_M + N_M * m + i]``: loop model ``m``'s."""
-M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY, M_ORACLE, M_ALL_WAIT, M_LOWER, M_RANGES = range(10)
+(M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY, M_ORACLE, M_ALL_WAIT, M_LOWER, M_RANGES,
+ M_RANKING) = range(11)
 K_CHAIN_MAX = K_MODES + N_M * (1 + len(LOOP_MODELS))
 F_PERIOD_FACTOR = 0
 ORACLE_Q = 3
@@ -239,6 +248,7 @@ class AgenticCacheStrategyConfig:
     all_wait: str = "loop"
     lower: str = "loop"
     ranges: str = "loop"
+    ranking: str = "loop"
     chain_max: int = 5
     first: str = "loop"
 
@@ -470,10 +480,11 @@ def on_decision(j, a):
         _run(j, a, ctx, t)
         _back_to_back(j, a)
         return
-    relax = 2 if ss.m[M_RANGES] == RANGES_IGNORE else 0
-    t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, relax)
+    rank = RELAX_BY_COUNT if ss.m[M_RANKING] == RANK_COUNT else 0
+    relax = RELAX_NO_RANGES if ss.m[M_RANGES] == RANGES_IGNORE else 0
+    t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, relax | rank)
     if t == -1 and ss.m[M_FALLBACK] and relax == 0:
-        t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, 1)
+        t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, RELAX_REPEAT | rank)
     if t != -1:
         log_decision(j, a, K_RIGHT if serves(j, a, t) >= 0 else K_WRONG, t)
         _run(j, a, ctx, t)
