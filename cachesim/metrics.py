@@ -56,14 +56,6 @@ AGGREGATE_KEYS: tuple[str, ...] = (
 _EXTRA = [C[k.upper()] for k in EXTRA_COUNTERS]
 
 
-def _columns(*cols: np.ndarray) -> np.ndarray:
-    """The columns side by side (``np.stack(cols, axis=1)``, without its overhead on short ones)."""
-    out = np.empty((cols[0].shape[0], len(cols)), dtype=np.result_type(*cols))
-    for i, col in enumerate(cols):
-        out[:, i] = col
-    return out
-
-
 def _div(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     out = np.zeros(a.shape, dtype=np.float64)
     np.divide(a, b, out=out, where=b != 0)
@@ -81,21 +73,25 @@ def _check_counters(c: np.ndarray, ep_of: np.ndarray, results: Sequence[JobResul
                           f"({int(c[row, col])}); the trace or the delay model's parameters are out of range")
 
 
-_ENDS = [int(S.END_US), int(S.END_STEP)]
+_END_US, _END_STEP = int(S.END_US), int(S.END_STEP)
 _K = SimpleNamespace(**{m.name: int(m) for m in C})
 """The counters' columns as plain ints (indexing with them is cheaper than with the enum)."""
+_TOK = slice(_K.IN_TOK_TARGET, _K.OUT_TOK_DRAFT + 1)
+"""Input and output tokens of the target model, then of the draft (the order of ``rates``)."""
+assert (_K.OUT_TOK_TARGET, _K.IN_TOK_DRAFT, _K.OUT_TOK_DRAFT) == tuple(_K.IN_TOK_TARGET + k for k in (1, 2, 3))
 
 
 def _static(data: Any) -> tuple:
     """What the metrics read of an episode, whatever was replayed: agents, reference decisions
-    per agent, the success rule's inputs and the trace's own score (kept with the episode)."""
+    per agent, the success rule's inputs, the trace's own score and the reference decisions of
+    the episode (kept with the episode)."""
     hit = data._views.get("metrics")
     if hit is None:
         info = data.info
+        ref_dec = np.asarray(data.agent_hi, dtype=np.int64) - np.asarray(data.agent_lo, dtype=np.int64)
         hit = data._views["metrics"] = (
-            data.n_agents, np.asarray(data.agent_hi, dtype=np.int64) - np.asarray(data.agent_lo, dtype=np.int64),
-            bool(data.fraction_success), info.subgoals_total, data.subgoals_ref, bool(data.reaches_goal),
-            float(info.score))
+            data.n_agents, ref_dec, bool(data.fraction_success), info.subgoals_total, data.subgoals_ref,
+            bool(data.reaches_goal), float(info.score), int(ref_dec.sum()))
     return hit
 
 
@@ -110,40 +106,96 @@ class Metrics:
         statics = [_static(r.data) for r in rs]
         n_ag = [st[0] for st in statics]
         if n:
-            c = np.concatenate([r.c for r in rs])
-            ends = np.array([r.s[_ENDS] for r in rs])
-            ref_dec = np.concatenate([st[1] for st in statics])
+            c = np.concatenate([r.c for r in rs]) if n > 1 else rs[0].c
+            s_all = np.stack([r.s for r in rs])
         else:
             c = np.zeros((0, len(C)), dtype=np.int64)
-            ends = np.zeros((0, len(_ENDS)), dtype=np.int64)
-            ref_dec = np.zeros(0, dtype=np.int64)
+            s_all = np.zeros((0, len(S)), dtype=np.int64)
         ep_of = np.repeat(np.arange(n), n_ag)
         self.ep_of = ep_of
         _check_counters(c, ep_of, rs)
         rate: dict[str, tuple[float, float]] = {}
         per_m: dict[tuple[str, str], tuple[float, float, float, float]] = {}
-        rates = np.zeros((n, 4), dtype=np.float64)
-        for i, r in enumerate(rs):
+        rates = []
+        for r in rs:
             p = per_m.get(r.models)
             if p is None:
                 for name in r.models:
                     if name not in rate:
                         rate[name] = (prices.cost_usd(name, 1_000_000, 0), prices.cost_usd(name, 0, 1_000_000))
                 p = per_m[r.models] = (*rate[r.models[0]], *rate[r.models[1]])
-            rates[i] = p
-        rates = rates[ep_of]
-        cost = np.zeros(c.shape[0], dtype=np.float64)
-        for m in range(2):
-            cost += (c[:, _K.IN_TOK_TARGET + 2 * m] * rates[:, 2 * m] + c[:, _K.OUT_TOK_TARGET + 2 * m] * rates[:, 2 * m + 1]) / 1e6
+            rates.append(p)
+        # cost of each agent: (target tokens x rates) / 1e6 + (draft tokens x rates) / 1e6
+        x = c[:, _TOK] * (np.array(rates, dtype=np.float64).reshape(n, 4)[ep_of] if len(set(rates)) > 1 or n == 0
+                          else np.array(rates[0], dtype=np.float64))
+        cost = (x[:, 0] + x[:, 1]) / 1e6 + (x[:, 2] + x[:, 3]) / 1e6
         self._c = c
         self._cost = cost
-        self._ends = ends
-        self._steps_ep = np.maximum(ends[:, 1], 0)
+        self._s = s_all
+        self._ends = s_all[:, _END_US:_END_STEP + 1]
+        self._steps_ep = np.maximum(s_all[:, _END_STEP], 0)
         self._eb = np.array([r.entry_bytes for r in rs], dtype=np.int64)
-        self._ref_dec = ref_dec
         self._n_ag = n_ag
         self._statics = statics
         self.totals = _aggregate(self._core(n_ag), n, self._sums)
+
+    @property
+    def _ref_dec(self) -> np.ndarray:
+        return np.concatenate([st[1] for st in self._statics]) if self._statics else np.zeros(0, dtype=np.int64)
+
+    def _core(self, n_ag: list[int]) -> dict[str, Any]:
+        """The sums per episode that the totals need, from one sum of the counters per episode
+        (integers: exact in any order) and the float columns summed as before; the other
+        episode columns are built from them when first read (:attr:`episode`)."""
+        n = len(self.results)
+        c = self._c
+        if n:
+            starts = np.array(list(accumulate(n_ag[:-1], initial=0)), dtype=np.int64)
+            sc = np.add.reduceat(c, starts, axis=0)
+            misses = c[:, _K.MISS]
+            f = np.empty((c.shape[0], 3), dtype=np.float64)
+            f[:, 0] = self._cost
+            np.divide(c[:, _K.WAIT_US], US, out=f[:, 1])
+            f[:, 2] = _div(c[:, _K.MISS_WAIT_US] / US, misses) * misses
+            floats = np.add.reduceat(f, starts, axis=0)
+        else:
+            sc = np.zeros((0, len(C)), dtype=np.int64)
+            floats = np.zeros((0, 3))
+        fp = np.empty((n, 2), dtype=np.int64)
+        fp[:, 0] = sc[:, _K.ENTRIES] * self._eb
+        fp[:, 1] = [st[7] for st in self._statics]
+        tot = sc.sum(axis=0).tolist()
+        end_us = self._ends[:, 0]
+        end_step = self._ends[:, 1].tolist()
+        sums = {"decisions": tot[_K.DECISIONS], "hits": tot[_K.RIGHT] + tot[_K.WRONG], "right_hits": tot[_K.RIGHT],
+                "wrong_hits": tot[_K.WRONG], "misses": tot[_K.MISS], "llm_calls": tot[_K.CALLS],
+                "input_tokens": tot[_K.IN_TOK_TARGET] + tot[_K.IN_TOK_DRAFT],
+                "output_tokens": tot[_K.OUT_TOK_TARGET] + tot[_K.OUT_TOK_DRAFT], "right_steps": tot[_K.RIGHT_STEPS],
+                "wasted_steps": tot[_K.WRONG_STEPS], "subgoals": tot[_K.SUBGOALS], "cache_entries": tot[_K.ENTRIES],
+                "footprint_bytes": int(fp[:, 0].sum()), "steps": sum(end_step)}
+        for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
+            sums[k] = tot[ci]
+        self._sums = sums
+        success = []
+        for cr, done, st in zip(sc[:, _K.SUBGOALS].tolist(), sc[:, _K.ROWS_DONE].tolist(), self._statics, strict=True):
+            _, _, fraction, total, ref, reaches, _, rows = st
+            if fraction:
+                success.append(cr / total if total else 0.0)
+            else:
+                complete = cr >= ref and (ref > 0 or rows - done == 0)
+                success.append(1.0 if (reaches and complete) else 0.0)
+        self._parts = (sc, fp, floats, end_us, end_step)
+        core = {
+            "success": np.array(success, dtype=np.float64),
+            "latency_s": end_us / US,
+            "reference_success": np.array([st[6] for st in self._statics], dtype=np.float64),
+            "cost_usd": floats[:, 0],
+            "wait_s": floats[:, 1],
+            "misses": sc[:, _K.MISS],
+            "fallback_latency_s": _div(floats[:, 2], sc[:, _K.MISS]),
+        }
+        self._core_cols = core
+        return core
 
     @cached_property
     def agent(self) -> dict[str, Any]:
@@ -181,59 +233,6 @@ class Metrics:
             a[k] = c[:, col]
         return a
 
-    def _core(self, n_ag: list[int]) -> dict[str, Any]:
-        """The sums per episode that the totals need, from one sum of the counters per episode
-        (integers: exact in any order) and the float columns summed as before; the other
-        episode columns are built from them when first read (:attr:`episode`)."""
-        n = len(self.results)
-        c, ep_of = self._c, self.ep_of
-        starts = np.array(list(accumulate(n_ag[:-1], initial=0)), dtype=np.int64) if n else np.zeros(0, np.int64)
-        if n:
-            sc = np.add.reduceat(c, starts, axis=0)
-            fp = np.add.reduceat(_columns(c[:, _K.ENTRIES] * self._eb[ep_of], self._ref_dec), starts, axis=0)
-            misses = c[:, _K.MISS]
-            floats = np.add.reduceat(_columns(self._cost, c[:, _K.WAIT_US] / US,
-                                              _div(c[:, _K.MISS_WAIT_US] / US, misses) * misses),
-                                     starts, axis=0)
-        else:
-            sc = np.zeros((0, len(C)), dtype=np.int64)
-            fp = np.zeros((0, 2), dtype=np.int64)
-            floats = np.zeros((0, 3))
-        tot = sc.sum(axis=0).tolist()
-        end_us = self._ends[:, 0]
-        end_step = self._ends[:, 1].tolist()
-        sums = {"decisions": tot[_K.DECISIONS], "hits": tot[_K.RIGHT] + tot[_K.WRONG], "right_hits": tot[_K.RIGHT],
-                "wrong_hits": tot[_K.WRONG], "misses": tot[_K.MISS], "llm_calls": tot[_K.CALLS],
-                "input_tokens": tot[_K.IN_TOK_TARGET] + tot[_K.IN_TOK_DRAFT],
-                "output_tokens": tot[_K.OUT_TOK_TARGET] + tot[_K.OUT_TOK_DRAFT], "right_steps": tot[_K.RIGHT_STEPS],
-                "wasted_steps": tot[_K.WRONG_STEPS], "subgoals": tot[_K.SUBGOALS], "cache_entries": tot[_K.ENTRIES],
-                "footprint_bytes": int(fp[:, 0].sum()), "steps": sum(end_step)}
-        for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
-            sums[k] = tot[ci]
-        self._sums = sums
-        rows_left = fp[:, 1] - sc[:, _K.ROWS_DONE]
-        credited = sc[:, _K.SUBGOALS]
-        success = np.zeros(n, dtype=np.float64)
-        for i, (cr, left, st) in enumerate(zip(credited.tolist(), rows_left.tolist(), self._statics, strict=True)):
-            _, _, fraction, total, ref, reaches, _ = st
-            if fraction:
-                success[i] = cr / total if total else 0.0
-            else:
-                complete = cr >= ref and (ref > 0 or left == 0)
-                success[i] = 1.0 if (reaches and complete) else 0.0
-        self._parts = (sc, fp, floats, end_us, end_step)
-        core = {
-            "success": success,
-            "latency_s": end_us / US,
-            "reference_success": np.array([st[6] for st in self._statics], dtype=np.float64),
-            "cost_usd": floats[:, 0],
-            "wait_s": floats[:, 1],
-            "misses": sc[:, _K.MISS],
-            "fallback_latency_s": _div(floats[:, 2], sc[:, _K.MISS]),
-        }
-        self._core_cols = core
-        return core
-
     @cached_property
     def episode(self) -> dict[str, Any]:
         """One row per episode: the sums of the agent columns and the episode's own."""
@@ -267,7 +266,7 @@ class Metrics:
             "steps": np.array(end_step, dtype=np.int64),
             "latency_s": core["latency_s"],
             "paused_s": np.maximum(0.0, (end_us - self._steps_ep * sps) / US),
-            "budget_exhausted": np.array([bool(r.s[S.BY_BUDGET]) for r in self.results], dtype=bool),
+            "budget_exhausted": self._s[:, S.BY_BUDGET] != 0,
             "success": core["success"],
             "reference_success": core["reference_success"],
         }
@@ -383,9 +382,10 @@ def _aggregate(e: dict[str, Any], n: int, sums: dict[str, int] | None = None) ->
     dec = tot("decisions")
     hits = tot("hits")
     misses = tot("misses")
+    latency = ftot("latency_s")
     out: dict[str, Any] = {
         "success_rate": ftot("success") / n,
-        "latency_s": ftot("latency_s"),
+        "latency_s": latency,
         "input_tokens": tot("input_tokens"),
         "output_tokens": tot("output_tokens"),
         "cost_usd": ftot("cost_usd"),
@@ -397,7 +397,7 @@ def _aggregate(e: dict[str, Any], n: int, sums: dict[str, int] | None = None) ->
         "misses": misses,
         "right_hits": tot("right_hits"),
         "episodes": n,
-        "latency_s_per_episode": ftot("latency_s") / n,
+        "latency_s_per_episode": latency / n,
         "steps": tot("steps"),
         "wasted_steps": tot("wasted_steps"),
         "fallback_latency_s": math.fsum((np.asarray(e["fallback_latency_s"]) * np.asarray(e["misses"])).tolist()) / misses
