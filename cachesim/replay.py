@@ -25,7 +25,7 @@ import polars as pl
 
 from cachesim.argcheck import expect, expect_items
 from cachesim.delay import delay_config
-from cachesim.engine import EngineConfig, JobResult, Lane, LaneSet, replay_lanes
+from cachesim.engine import EngineConfig, JobResult, Lane, LaneSet, replay_episodes
 from cachesim.episode_data import EpisodeData
 from cachesim.errors import ConfigError
 from cachesim.metrics import Metrics, accuracy_over_steps
@@ -214,10 +214,8 @@ def replay_many(episodes: EpisodesLike, lanes: list[Lane], *, prices: PriceTable
     eps = episodes_of(episodes)
     table = prices or PriceTable.default()
     ls = LaneSet(lanes, jit=jit)
-    per_lane: list[list[JobResult]] = [[] for _ in lanes]
-    for ep in eps:
-        for k, r in enumerate(replay_lanes(episode_data(ep), ls)):
-            per_lane[k].append(r)
+    per_episode = replay_episodes([episode_data(ep) for ep in eps], ls)
+    per_lane: list[list[JobResult]] = [[rs[k] for rs in per_episode] for k in range(len(lanes))]
     return [result_of(lane, rs, table) for lane, rs in zip(lanes, per_lane, strict=True)]
 
 

@@ -7,6 +7,14 @@ their hooks.
 """
 
 from cachesim.engine.layout import KIND_NAMES
-from cachesim.engine.run import BLOCKING_MODES, EngineConfig, JobResult, Lane, LaneSet, replay_lanes
+from cachesim.engine.run import (
+    BLOCKING_MODES,
+    EngineConfig,
+    JobResult,
+    Lane,
+    LaneSet,
+    replay_episodes,
+    replay_lanes,
+)
 
-__all__ = ["BLOCKING_MODES", "KIND_NAMES", "EngineConfig", "JobResult", "Lane", "LaneSet", "replay_lanes"]
+__all__ = ["BLOCKING_MODES", "KIND_NAMES", "EngineConfig", "JobResult", "Lane", "LaneSet", "replay_episodes", "replay_lanes"]

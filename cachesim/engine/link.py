@@ -135,7 +135,8 @@ _KERNELS: dict[tuple, Any] = {}
 
 def kernel(strategy: str, policy: str, delay: str, *, compiled: bool = True,
            extra: dict[str, dict[str, Any]] | None = None) -> Any:
-    """``run_lanes`` (:func:`cachesim.engine.loop.run_lanes`) bound to the hook modules named
+    """``run_calls`` (:func:`cachesim.engine.loop.run_calls`, :func:`~cachesim.engine.loop.run_lanes`
+    for a list of episodes) bound to the hook modules named
     ``strategy``, ``policy`` and ``delay``; compiled, or plain Python. ``extra`` sets more
     globals per module name in the copies (for instance a policy's Python scoring function, which
     only the plain-Python kernel can call)."""
@@ -151,13 +152,13 @@ def kernel(strategy: str, policy: str, delay: str, *, compiled: bool = True,
     if not compiled:
         extra[loop.__name__] = {**extra.get(loop.__name__, {}), "Job": loop.PyJob, **refs.PLAIN}
     linker = _Linker(hooks, compiled, extra)
-    fn = linker.function(loop.run_lanes)
+    fn = linker.function(loop.run_calls)
     linker.fill()
     if compiled:
         import numba
 
         digest = _digest(sorted(linker.used | {__name__, borrow.__name__}))
-        fn.__qualname__ = f"run_lanes_{hooks['S'].__name__.rsplit('.', 1)[-1]}_{digest}"
+        fn.__qualname__ = f"run_calls_{hooks['S'].__name__.rsplit('.', 1)[-1]}_{digest}"
         fn = numba.njit(cache=True)(fn)
     _KERNELS[key] = fn
     return fn

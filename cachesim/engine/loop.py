@@ -72,7 +72,7 @@ S_alloc = S_begin = S_on_decision = S_on_answer = S_on_timer = S_on_plan_end = N
 P_alloc = P_context = P_executed = P_predict = P_confirm = P_correct = P_insert = P_size = P_error = None
 D_alloc = D_sample = None
 
-REFCOUNTED = ("new_job", "run_lanes")
+REFCOUNTED = ("new_job", "run_lanes", "run_calls")
 """The functions here that allocate; the others are compiled without reference counting
 (:func:`cachesim.engine.link.refcounted`)."""
 
@@ -742,3 +742,26 @@ def run_lanes(ep, sd, pd, EKI, SKI, SKF, PKI, PKF, DKI, DKF, U, Z, seed_of, HINT
         OUT_EV[lane, :n_ev, :] = j.EV[:n_ev]
         n_pl = min(j.S[S.N_PL], OUT_PL.shape[1])
         OUT_PL[lane, :n_pl, :] = j.PL[:n_pl]
+
+
+def run_calls(calls, OUT_S, OUT_C, OUT_EV, OUT_PL, OFF):
+    """Run :func:`run_lanes` once per prepared call of ``calls`` (a list of its arguments up to
+    ``HINT``: one episode and its lanes each), in one kernel call for many episodes. The outputs
+    are stacked: call ``k`` with ``n`` lanes of ``n_ag`` agents writes its scalars into rows
+    ``OFF[k, 0]:+n`` of ``OUT_S``, its counters into rows ``OFF[k, 1]:+n*n_ag`` of ``OUT_C``,
+    its logs into rows ``OFF[k, 2]:+n*OFF[k, 5]`` of ``OUT_EV`` and ``OFF[k, 3]:+n*OFF[k, 6]``
+    of ``OUT_PL`` (``OFF[k, 4]``: ``n_ag``; ``OFF[k, 5:7]``: the log capacities per lane)."""
+    for k in range(len(calls)):
+        ep, sd, pd, EKI, SKI, SKF, PKI, PKF, DKI, DKF, U, Z, seed_of, HINT = calls[k]
+        n = EKI.shape[0]
+        s0 = OFF[k, 0]
+        c0 = OFF[k, 1]
+        e0 = OFF[k, 2]
+        p0 = OFF[k, 3]
+        n_ag = OFF[k, 4]
+        cap_ev = OFF[k, 5]
+        cap_pl = OFF[k, 6]
+        run_lanes(ep, sd, pd, EKI, SKI, SKF, PKI, PKF, DKI, DKF, U, Z, seed_of, HINT,
+                  OUT_S[s0:s0 + n], OUT_C[c0:c0 + n * n_ag].reshape((n, n_ag, N_C)),
+                  OUT_EV[e0:e0 + n * cap_ev].reshape((n, cap_ev, EV_COLS)),
+                  OUT_PL[p0:p0 + n * cap_pl].reshape((n, cap_pl, PL_COLS)))

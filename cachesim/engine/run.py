@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
+from numba.typed import List
 
 from cachesim.draws import draw_buffers
 from cachesim.engine import layout as L
@@ -262,18 +264,39 @@ def replay_lanes(data: EpisodeData, lanes: Sequence[Lane] | LaneSet, *, jit: boo
     does. The prepared inputs of a lane set are kept with the episode, so replaying it again
     (the same configurations, as a user or a benchmark does) only runs the kernel. Replaying
     many episodes with the same lanes, give them as one :class:`LaneSet` (``jit`` is then the
-    lane set's)."""
+    lane set's), or all at once to :func:`replay_episodes`."""
+    return replay_episodes([data], lanes, jit=jit)[0]
+
+
+def replay_episodes(datas: Sequence[EpisodeData], lanes: Sequence[Lane] | LaneSet, *,
+                    jit: bool | None = None) -> list[list[JobResult]]:
+    """:func:`replay_lanes` of each episode of ``datas`` (one list of lane results each), in one
+    kernel call for all of them where they share a kernel. The prepared call of the same
+    episodes and lane set is kept with the first episode, so replaying them again (as a user or
+    a benchmark does) only runs the kernel."""
     ls = lanes if isinstance(lanes, LaneSet) else LaneSet(lanes, jit=jit)
+    datas = list(datas)
+    if not datas:
+        return []
+    key = (ls.key, tuple(id(d) for d in datas))
+    kept = datas[0]._views.setdefault("batches", {})
+    hit = kept.get(key)
+    if hit is None or hit.stale():
+        if len(kept) >= _PLANS_KEPT:
+            kept.pop(next(iter(kept)))
+        hit = kept[key] = _Batch(datas, [_calls(d, ls) for d in datas])
+    return hit.run(len(ls))
+
+
+def _calls(data: EpisodeData, ls: LaneSet) -> list[_Call]:
+    """The prepared kernel calls of ``data`` for lane set ``ls`` (kept with the episode)."""
     plans = data._views.setdefault("plans", {})
     calls = plans.get(ls.key)
     if calls is None:
         if len(plans) >= _PLANS_KEPT:
             plans.pop(next(iter(plans)))
         calls = plans[ls.key] = [_prepare(data, ls, g) for g in _groups(data, ls)]
-    out: list[JobResult | None] = [None] * len(ls)
-    for call in calls:
-        call.run(out)
-    return out  # type: ignore[return-value]
+    return calls
 
 
 def _groups(data: EpisodeData, ls: LaneSet) -> list[_Group]:
@@ -371,50 +394,66 @@ class _Call:
     entry_bytes: int
     caps: tuple[int, int] | None = None
 
-    def run(self, out: list[JobResult | None]) -> None:
+    gen: int = 0
+    """Bumped when the buffers or the draws grow (a kept :class:`_Batch` is then rebuilt)."""
+
+    def item(self) -> tuple:
+        """The arguments of :func:`~cachesim.engine.loop.run_lanes` up to its outputs."""
+        g = self.g
+        return (self.ep, g.sd, g.pd, *self.args, self.U, self.Z, self.seed_of, self.hint)
+
+    def log_caps(self) -> tuple[int, int]:
+        """Rows of the decision and plan logs per lane."""
+        if not self.record:
+            return 0, 0
+        if self.caps is None:
+            self.caps = tuple(int(x) for x in self.hint[:, _EV_PL].max(axis=0))
+        return self.caps
+
+    def collect(self, S: np.ndarray, C: np.ndarray, EV: np.ndarray, PL: np.ndarray, out: list[JobResult | None],
+                lanes: Sequence[int]) -> list[int]:
+        """Each lane's result from the kernel's outputs (row ``k`` of each: lane ``lanes[k]``);
+        the lanes whose buffers ran out, to replay again."""
         data, g = self.data, self.g
-        n_lanes = len(g.lanes)
-        todo = None
-        while True:
-            h = self.hint if todo is None else self.hint[todo]
-            n = n_lanes if todo is None else todo.size
-            if not self.record:
-                cap_ev = cap_pl = 0
-            elif todo is None:
-                if self.caps is None:
-                    self.caps = tuple(int(x) for x in h[:, _EV_PL].max(axis=0))
-                cap_ev, cap_pl = self.caps
-            else:
-                cap_ev, cap_pl = (int(x) for x in h[:, _EV_PL].max(axis=0))
-            OUT_S = np.zeros((n, L.N_S), dtype=np.int64)
-            OUT_C = np.zeros((n, data.n_agents, L.N_C), dtype=np.int64)
-            OUT_EV = np.zeros((n, cap_ev, L.EV_COLS), dtype=np.int64)
-            OUT_PL = np.zeros((n, cap_pl, L.PL_COLS), dtype=np.int64)
-            args = self.args if todo is None else tuple(x[todo] for x in self.args)
-            self.fn(self.ep, g.sd, g.pd, *args, self.U, self.Z, self.seed_of if todo is None else self.seed_of[todo],
-                    h, OUT_S, OUT_C, OUT_EV, OUT_PL)
-            lanes = range(n) if todo is None else todo.tolist()
-            errs = OUT_S[:, _ERR].tolist()
-            n_ev = OUT_S[:, _N_EV].tolist()
-            n_pl = OUT_S[:, _N_PL].tolist()
-            again = []
-            for k, i in enumerate(lanes):
-                err = errs[k]
-                if err == _E_NEED:
-                    again.append(i)
-                    continue
-                if err != _E_OK:
-                    raise CachesimError(f"episode {data.info.episode_id!r}: "
-                                        + _ERRORS[err].format(v=int(OUT_S[k, L.S.ERRV])))
-                out[g.lanes[i]] = JobResult(data, OUT_S[k], OUT_C[k], OUT_EV[k, :n_ev[k]], OUT_PL[k, :n_pl[k]],
-                                            g.models, self.entry_bytes)
-            if not again:
-                return
+        errs = S[:, _ERR].tolist()
+        n_ev = S[:, _N_EV].tolist()
+        n_pl = S[:, _N_PL].tolist()
+        again = []
+        for k, i in enumerate(lanes):
+            err = errs[k]
+            if err == _E_NEED:
+                again.append(i)
+                continue
+            if err != _E_OK:
+                raise CachesimError(f"episode {data.info.episode_id!r}: "
+                                    + _ERRORS[err].format(v=int(S[k, L.S.ERRV])))
+            out[g.lanes[i]] = JobResult(data, S[k], C[k], EV[k, :n_ev[k]], PL[k, :n_pl[k]], g.models,
+                                        self.entry_bytes)
+        return again
+
+    def retry(self, again: list[int], out: list[JobResult | None]) -> None:
+        """Replay the lanes ``again`` with buffers and draws twice as large, until they fit."""
+        data = self.data
+        while again:
             todo = np.array(again, dtype=np.int64)
             self.hint[todo] *= 2
             self.caps = None
             self.n_draws *= 2
+            self.gen += 1
             self._draw()
+            h = self.hint[todo]
+            n = todo.size
+            cap_ev, cap_pl = (int(x) for x in h[:, _EV_PL].max(axis=0)) if self.record else (0, 0)
+            OUT_S = np.zeros((n, L.N_S), dtype=np.int64)
+            OUT_C = np.zeros((n, data.n_agents, L.N_C), dtype=np.int64)
+            OUT_EV = np.empty((n, cap_ev, L.EV_COLS), dtype=np.int64)
+            OUT_PL = np.empty((n, cap_pl, L.PL_COLS), dtype=np.int64)
+            g = self.g
+            item = (self.ep, g.sd, g.pd, *(x[todo] for x in self.args), self.U, self.Z, self.seed_of[todo], h)
+            off = np.array([[0, 0, 0, 0, data.n_agents, cap_ev, cap_pl]], dtype=np.int64)
+            self.fn(_list_of([item], self.g.compiled)[0], OUT_S, OUT_C.reshape(-1, L.N_C),
+                    OUT_EV.reshape(-1, L.EV_COLS), OUT_PL.reshape(-1, L.PL_COLS), off)
+            again = self.collect(OUT_S, OUT_C, OUT_EV, OUT_PL, out, todo.tolist())
 
     def _draw(self) -> None:
         bufs = [draws(s, self.data.info.episode_id, self.n_draws) for s in self.seeds]
@@ -423,6 +462,97 @@ class _Call:
             return
         self.U = np.stack([b[0][:, :self.n_draws] for b in bufs])
         self.Z = np.stack([b[1][:self.n_draws] for b in bufs])
+
+
+@njit(cache=True)
+def _new_list(item):  # pragma: no cover - compiled
+    out = List()
+    out.append(item)
+    return out
+
+
+@njit(cache=True)
+def _append(lst, item):  # pragma: no cover - compiled
+    lst.append(item)
+
+
+def _list_of(items: list[tuple], compiled: bool) -> list[Any]:
+    """``items`` as the containers the kernel takes: one typed list (compiled) or Python list
+    (plain Python) of items of the same type each, in order (consecutive items whose types
+    differ go to separate lists)."""
+    if not compiled:
+        return [items]
+    out = [_new_list(items[0])]
+    for it in items[1:]:
+        try:
+            _append(out[-1], it)
+        except Exception:  # another item type: a list of its own
+            out.append(_new_list(it))
+    return out
+
+
+class _Batch:
+    """The kernel calls of a list of episodes for one lane set, prepared for one kernel call
+    per kernel (:func:`~cachesim.engine.loop.run_calls`): the calls' arguments in one list and
+    the offsets of each call's outputs in the stacked output arrays."""
+
+    def __init__(self, datas: list[EpisodeData], calls: list[list[_Call]]) -> None:
+        self.datas = datas
+        self.calls = calls
+        flat = [c for cs in calls for c in cs]
+        self.gens = [c.gen for c in flat]
+        self.flat = flat
+        self.runs: list[tuple[Any, Any, list[_Call], np.ndarray, tuple[int, int, int, int]]] = []
+        i = 0
+        while i < len(flat):
+            j = i
+            while j < len(flat) and flat[j].fn is flat[i].fn:
+                j += 1
+            part = flat[i:j]
+            lists = _list_of([c.item() for c in part], flat[i].g.compiled)
+            k = 0
+            for lst in lists:
+                n = len(lst)
+                self.runs.append((flat[i].fn, lst, *self._offsets(part[k:k + n])))
+                k += n
+            i = j
+
+    @staticmethod
+    def _offsets(calls: list[_Call]) -> tuple[list[_Call], np.ndarray, tuple[int, int, int, int]]:
+        off = np.zeros((len(calls), 7), dtype=np.int64)
+        t = [0, 0, 0, 0]
+        for k, c in enumerate(calls):
+            n = len(c.g.lanes)
+            n_ag = c.data.n_agents
+            cap_ev, cap_pl = c.log_caps()
+            off[k] = (*t, n_ag, cap_ev, cap_pl)
+            t[0] += n
+            t[1] += n * n_ag
+            t[2] += n * cap_ev
+            t[3] += n * cap_pl
+        return calls, off, (t[0], t[1], t[2], t[3])
+
+    def stale(self) -> bool:
+        return any(c.gen != g for c, g in zip(self.flat, self.gens, strict=True))
+
+    def run(self, n_lanes: int) -> list[list[JobResult]]:
+        outs: list[list[JobResult | None]] = [[None] * n_lanes for _ in self.calls]
+        res = {id(c): o for cs, o in zip(self.calls, outs, strict=True) for c in cs}
+        for fn, lst, calls, off, (n_s, n_c, n_ev, n_pl) in self.runs:
+            OUT_S = np.zeros((n_s, L.N_S), dtype=np.int64)
+            OUT_C = np.zeros((n_c, L.N_C), dtype=np.int64)
+            OUT_EV = np.empty((n_ev, L.EV_COLS), dtype=np.int64)
+            OUT_PL = np.empty((n_pl, L.PL_COLS), dtype=np.int64)
+            fn(lst, OUT_S, OUT_C, OUT_EV, OUT_PL, off)
+            for c, (s0, c0, e0, p0, n_ag, cap_ev, cap_pl) in zip(calls, off.tolist(), strict=True):
+                n = len(c.g.lanes)
+                o = res[id(c)]
+                again = c.collect(OUT_S[s0:s0 + n], OUT_C[c0:c0 + n * n_ag].reshape(n, n_ag, L.N_C),
+                                  OUT_EV[e0:e0 + n * cap_ev].reshape(n, cap_ev, L.EV_COLS),
+                                  OUT_PL[p0:p0 + n * cap_pl].reshape(n, cap_pl, L.PL_COLS), o, range(n))
+                if again:
+                    c.retry(again, o)
+        return outs  # type: ignore[return-value]
 
 
 def _prepare(data: EpisodeData, lanes: LaneSet, g: _Group) -> _Call:
