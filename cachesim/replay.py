@@ -152,6 +152,9 @@ def episode_data(ep: Episode) -> EpisodeData:
     return data
 
 
+_DEFAULT_ENGINE = {True: EngineConfig(), False: EngineConfig(record_events=False)}
+
+
 def plan_lane(strategy: Any = "agenticcache", policy: Any = None, delay: Any = "recorded", seed: int = 0, *,
               warm: WarmStart | None = None, engine: EngineConfig | None = None, target_model: str | None = None,
               record_events: bool = True) -> Lane:
@@ -162,7 +165,7 @@ def plan_lane(strategy: Any = "agenticcache", policy: Any = None, delay: Any = "
     expect("record_events", record_events, bool, "True or False")
     s_cfg = strategy_config(strategy)
     d_cfg = delay_config(delay)
-    e_cfg = engine or EngineConfig()
+    e_cfg = engine or _DEFAULT_ENGINE[record_events]
     if not record_events and e_cfg.record_events:
         e_cfg = dataclasses.replace(e_cfg, record_events=False)
     p_cfg = None
@@ -211,9 +214,12 @@ def replay_many(episodes: EpisodesLike, lanes: list[Lane], *, prices: PriceTable
     lanes = expect_items("lanes", lanes, Lane, "Lane values (plan_lane)")
     expect("prices", prices, (PriceTable, type(None)), "a PriceTable or None")
     expect("jit", jit, (bool, type(None)), "True, False or None")
-    eps = episodes_of(episodes)
-    table = prices or PriceTable.default()
-    ls = LaneSet(lanes, jit=jit)
+    return _replay_many(episodes_of(episodes), lanes, prices or PriceTable.default(), jit)
+
+
+def _replay_many(eps: list[Episode], lanes: list[Lane], table: PriceTable, jit: bool | None) -> list[Result]:
+    """:func:`replay_many` of episodes and lanes already checked."""
+    ls = LaneSet.of(lanes, jit=jit)
     per_episode = replay_episodes([episode_data(ep) for ep in eps], ls)
     per_lane: list[list[JobResult]] = [[rs[k] for rs in per_episode] for k in range(len(lanes))]
     return [result_of(lane, rs, table) for lane, rs in zip(lanes, per_lane, strict=True)]
@@ -253,4 +259,6 @@ def replay(
         warm = resolve_warm_start(prefill, getattr(p_cfg, "order", 2))
     lane = plan_lane(s_cfg, policy, delay, seed, warm=warm, engine=engine, target_model=target_model,
                      record_events=record_events)
-    return replay_many(eps, [lane], prices=prices, jit=jit)[0]
+    expect("prices", prices, (PriceTable, type(None)), "a PriceTable or None")
+    expect("jit", jit, (bool, type(None)), "True, False or None")
+    return _replay_many(eps, [lane], prices or PriceTable.default(), jit)[0]

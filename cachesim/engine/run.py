@@ -217,6 +217,10 @@ def _canonical(key: _PlanKey) -> _PlanKey:
     return hit
 
 
+_LANESETS: dict[_PlanKey, LaneSet] = {}
+_LANESETS_MAX = 64
+
+
 class LaneSet:
     """Lanes resolved once for all the episodes they replay (:func:`replay_lanes` takes one in
     place of a list of lanes): each lane's hook modules and structural keys, and the packed
@@ -236,6 +240,19 @@ class LaneSet:
         self.classes = list(classes.values())
         """Lanes that share a kernel call on any episode, whatever it is."""
         self._packed: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
+
+    @classmethod
+    def of(cls, lanes: Sequence[Lane], *, jit: bool | None = None) -> LaneSet:
+        """``LaneSet(lanes, jit=jit)``, or the one built before for the same lanes (a user's
+        repeated ``replay()`` calls resolve their lanes once)."""
+        use_jit = jit if jit is not None else not jit_disabled()
+        key = _PlanKey(("plan", use_jit, tuple(_lane_key(ln) for ln in lanes)))
+        hit = _LANESETS.get(key)
+        if hit is None:
+            if len(_LANESETS) >= _LANESETS_MAX:
+                _LANESETS.pop(next(iter(_LANESETS)))
+            hit = _LANESETS[key] = cls(lanes, jit=use_jit)
+        return hit
 
     def __len__(self) -> int:
         return len(self.lanes)
@@ -274,7 +291,7 @@ def replay_episodes(datas: Sequence[EpisodeData], lanes: Sequence[Lane] | LaneSe
     kernel call for all of them where they share a kernel. The prepared call of the same
     episodes and lane set is kept with the first episode, so replaying them again (as a user or
     a benchmark does) only runs the kernel."""
-    ls = lanes if isinstance(lanes, LaneSet) else LaneSet(lanes, jit=jit)
+    ls = lanes if isinstance(lanes, LaneSet) else LaneSet.of(lanes, jit=jit)
     datas = list(datas)
     if not datas:
         return []
