@@ -9,7 +9,7 @@ or compiles the kernel and builds the episodes' arrays and warm starts); ``best`
 ``--repeat`` further passes with the event log, ``no log`` without it, each beside the median of
 those passes and their spread (slowest / fastest - 1). The reference, measured in
 the same run, is the engine alone: the same replays as calls of
-:func:`cachesim.engine.replay_lanes` per episode, one :class:`~cachesim.engine.LaneSet` per
+:func:`cachesim.engine.replay_episodes` per folder, one :class:`~cachesim.engine.LaneSet` per
 folder as ``replay()`` builds (the compiled kernel and its per-call preparation, without
 metrics or result frames), so the ratio ``engine / no log`` says how much
 of a user's call is the replay itself (1.0: no overhead). Before any timing, the one-time cost
@@ -85,7 +85,7 @@ def _rates(n: int, times: list[float]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     import cachesim
-    from cachesim.engine import LaneSet, replay_lanes
+    from cachesim.engine import LaneSet, replay_episodes
     from cachesim.replay import episode_data, plan_lane
     from cachesim.warmstart import resolve_warm_start
 
@@ -134,9 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         def kernel(jobs: list = jobs) -> float:
             t0 = time.perf_counter()
             for datas, lane in jobs:
-                lanes = LaneSet([lane])
-                for data in datas:
-                    replay_lanes(data, lanes)
+                replay_episodes(datas, LaneSet([lane]))
             return time.perf_counter() - t0
 
         kernels = [kernel() for _ in range(args.repeat)]

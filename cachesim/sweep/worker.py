@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from cachesim.engine import EngineConfig, LaneSet, replay_lanes
+from cachesim.engine import EngineConfig, LaneSet, replay_episodes
 from cachesim.errors import TraceError
 from cachesim.llm_models import ModelPreset, register_model
 from cachesim.metrics import Metrics
@@ -123,7 +123,8 @@ CACHE = EpisodeCache()
 
 def run_task(task: Task) -> TaskResult:
     """Replay every trial of ``task`` on every episode of its corpus: each episode goes through
-    the engine once for all the trials (one lane each, :func:`cachesim.engine.replay_lanes`).
+    the engine once for all the trials (one lane each, :func:`cachesim.engine.replay_episodes`:
+    one kernel call for the episodes of a batch).
     The rows are the ``episodes`` frame of each trial's :class:`~cachesim.replay.Result`, with
     the trial's columns in front, computed for all the trials of a batch at once (one
     :class:`~cachesim.metrics.Metrics` over every trial x episode) instead of one result each."""
@@ -145,7 +146,7 @@ def run_task(task: Task) -> TaskResult:
     for batch in batches:
         if ref.stream:
             decoded += len(batch)
-        per_episode = [replay_lanes(episode_data(ep), lanes) for ep in batch]
+        per_episode = replay_episodes([episode_data(ep) for ep in batch], lanes)
         results = [per_episode[i][k] for k in range(len(lanes)) for i in range(len(batch))]
         m = Metrics(results, prices)
         cols = dict(m.episode)
