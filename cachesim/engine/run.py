@@ -301,7 +301,7 @@ def replay_episodes(datas: Sequence[EpisodeData], lanes: Sequence[Lane] | LaneSe
     if hit is None or hit.stale():
         if len(kept) >= _PLANS_KEPT:
             kept.pop(next(iter(kept)))
-        hit = kept[key] = _Batch(datas, [_calls(d, ls) for d in datas])
+        hit = kept[key] = _Batch([_calls(d, ls) for d in datas])
     return hit.run(len(ls))
 
 
@@ -468,7 +468,7 @@ class _Call:
             g = self.g
             item = (self.ep, g.sd, g.pd, *(x[todo] for x in self.args), self.U, self.Z, self.seed_of[todo], h)
             off = np.array([[0, 0, 0, 0, data.n_agents, cap_ev, cap_pl]], dtype=np.int64)
-            self.fn(_list_of([item], self.g.compiled)[0], OUT_S, OUT_C.reshape(-1, L.N_C),
+            self.fn(_lists_of([item], self.g.compiled)[0][0], OUT_S, OUT_C.reshape(-1, L.N_C),
                     OUT_EV.reshape(-1, L.EV_COLS), OUT_PL.reshape(-1, L.PL_COLS), off)
             again = self.collect(OUT_S, OUT_C, OUT_EV, OUT_PL, out, todo.tolist())
 
@@ -493,18 +493,36 @@ def _append(lst, item):  # pragma: no cover - compiled
     lst.append(item)
 
 
-def _list_of(items: list[tuple], compiled: bool) -> list[Any]:
-    """``items`` as the containers the kernel takes: one typed list (compiled) or Python list
-    (plain Python) of items of the same type each, in order (consecutive items whose types
-    differ go to separate lists)."""
+def _signature(x: Any) -> Any:
+    """What numba's type of ``x`` depends on (arrays: dtype, dimensions, layout, flags; tuples:
+    their class and items; ints: whether they fit in int64; other values: their class), so that
+    two items of equal signatures have the same numba type."""
+    if isinstance(x, np.ndarray):
+        f = x.flags
+        return (x.dtype.str, x.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned)
+    if isinstance(x, tuple):
+        return (type(x), tuple(_signature(v) for v in x))
+    if type(x) is int:
+        return (int, -(1 << 63) <= x < (1 << 63))
+    return type(x)
+
+
+def _lists_of(items: list[tuple], compiled: bool) -> list[tuple[Any, int]]:
+    """``items`` in the containers the kernel takes, in order, with the number of items of
+    each: typed lists (compiled) of consecutive items of one numba type each (:func:`_signature`:
+    no item is cast to another's type), or one Python list (plain Python)."""
     if not compiled:
-        return [items]
-    out = [_new_list(items[0])]
-    for it in items[1:]:
-        try:
-            _append(out[-1], it)
-        except Exception:  # another item type: a list of its own
-            out.append(_new_list(it))
+        return [(items, len(items))]
+    out: list[tuple[Any, int]] = []
+    last = None
+    for it in items:
+        sig = _signature(it)
+        if sig != last:
+            out.append((_new_list(it), 1))
+            last = sig
+        else:
+            _append(out[-1][0], it)
+            out[-1] = (out[-1][0], out[-1][1] + 1)
     return out
 
 
@@ -513,32 +531,29 @@ class _Batch:
     per kernel (:func:`~cachesim.engine.loop.run_calls`): the calls' arguments in one list and
     the offsets of each call's outputs in the stacked output arrays."""
 
-    def __init__(self, datas: list[EpisodeData], calls: list[list[_Call]]) -> None:
-        self.datas = datas
-        self.calls = calls
-        flat = [c for cs in calls for c in cs]
-        self.gens = [c.gen for c in flat]
-        self.flat = flat
-        self.runs: list[tuple[Any, Any, list[_Call], np.ndarray, tuple[int, int, int, int]]] = []
+    def __init__(self, calls: list[list[_Call]]) -> None:
+        self.n_episodes = len(calls)
+        flat = [(e, c) for e, cs in enumerate(calls) for c in cs]
+        self.gens = [(c, c.gen) for _, c in flat]
+        self.runs: list[tuple[Any, Any, list[tuple[int, _Call]], np.ndarray, tuple[int, int, int, int]]] = []
         i = 0
         while i < len(flat):
+            fn = flat[i][1].fn
             j = i
-            while j < len(flat) and flat[j].fn is flat[i].fn:
+            while j < len(flat) and flat[j][1].fn is fn:
                 j += 1
             part = flat[i:j]
-            lists = _list_of([c.item() for c in part], flat[i].g.compiled)
             k = 0
-            for lst in lists:
-                n = len(lst)
-                self.runs.append((flat[i].fn, lst, *self._offsets(part[k:k + n])))
+            for lst, n in _lists_of([c.item() for _, c in part], part[0][1].g.compiled):
+                self.runs.append((fn, lst, *self._offsets(part[k:k + n])))
                 k += n
             i = j
 
     @staticmethod
-    def _offsets(calls: list[_Call]) -> tuple[list[_Call], np.ndarray, tuple[int, int, int, int]]:
+    def _offsets(calls: list[tuple[int, _Call]]) -> tuple[list[tuple[int, _Call]], np.ndarray, tuple[int, int, int, int]]:
         off = np.zeros((len(calls), 7), dtype=np.int64)
         t = [0, 0, 0, 0]
-        for k, c in enumerate(calls):
+        for k, (_, c) in enumerate(calls):
             n = len(c.g.lanes)
             n_ag = c.data.n_agents
             cap_ev, cap_pl = c.log_caps()
@@ -550,25 +565,24 @@ class _Batch:
         return calls, off, (t[0], t[1], t[2], t[3])
 
     def stale(self) -> bool:
-        return any(c.gen != g for c, g in zip(self.flat, self.gens, strict=True))
+        """Whether a call's buffers or draws grew since (its arguments here are then old)."""
+        return any(c.gen != g for c, g in self.gens)
 
     def run(self, n_lanes: int) -> list[list[JobResult]]:
-        outs: list[list[JobResult | None]] = [[None] * n_lanes for _ in self.calls]
-        res = {id(c): o for cs, o in zip(self.calls, outs, strict=True) for c in cs}
+        outs: list[list[JobResult | None]] = [[None] * n_lanes for _ in range(self.n_episodes)]
         for fn, lst, calls, off, (n_s, n_c, n_ev, n_pl) in self.runs:
             OUT_S = np.zeros((n_s, L.N_S), dtype=np.int64)
             OUT_C = np.zeros((n_c, L.N_C), dtype=np.int64)
             OUT_EV = np.empty((n_ev, L.EV_COLS), dtype=np.int64)
             OUT_PL = np.empty((n_pl, L.PL_COLS), dtype=np.int64)
             fn(lst, OUT_S, OUT_C, OUT_EV, OUT_PL, off)
-            for c, (s0, c0, e0, p0, n_ag, cap_ev, cap_pl) in zip(calls, off.tolist(), strict=True):
+            for (e, c), (s0, c0, e0, p0, n_ag, cap_ev, cap_pl) in zip(calls, off.tolist(), strict=True):
                 n = len(c.g.lanes)
-                o = res[id(c)]
                 again = c.collect(OUT_S[s0:s0 + n], OUT_C[c0:c0 + n * n_ag].reshape(n, n_ag, L.N_C),
                                   OUT_EV[e0:e0 + n * cap_ev].reshape(n, cap_ev, L.EV_COLS),
-                                  OUT_PL[p0:p0 + n * cap_pl].reshape(n, cap_pl, L.PL_COLS), o, range(n))
+                                  OUT_PL[p0:p0 + n * cap_pl].reshape(n, cap_pl, L.PL_COLS), outs[e], range(n))
                 if again:
-                    c.retry(again, o)
+                    c.retry(again, outs[e])
         return outs  # type: ignore[return-value]
 
 
