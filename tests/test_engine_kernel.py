@@ -95,6 +95,34 @@ def test_lanes_equal_separate_replays(corpus: tuple[list, list]) -> None:
         assert res.events.equals(alone.events)
 
 
+def test_episodes_replayed_in_one_call_equal_each_alone(corpus: tuple[list, list],
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """replay_episodes (one kernel call for a list of episodes) gives each episode what
+    replay_lanes gives it alone: an episode listed twice included, and with buffers too small at
+    first (every call replayed again with larger ones, then the kept batch rebuilt)."""
+    from cachesim.engine import LaneSet, replay_episodes, replay_lanes
+    from cachesim.engine import run as engine_run
+    from cachesim.episode_data import EpisodeData
+
+    evals, train = corpus
+    warm = resolve_warm_start(train, 2)
+    lanes = [plan_lane(s, None, "lognormal", seed, warm=warm if s == "agenticcache" else None)
+             for s in ("agenticcache", "speculative") for seed in (0, 1)]
+
+    def same(a, b) -> bool:
+        return a.models == b.models and all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("s", "c", "ev", "pl"))
+
+    alone = [replay_lanes(EpisodeData.from_episode(e), LaneSet(lanes)) for e in evals]
+    datas = [EpisodeData.from_episode(e) for e in evals]
+    hint = engine_run._initial_hint
+    monkeypatch.setattr(engine_run, "_initial_hint", lambda d: np.maximum(hint(d) // 16, 1))
+    for _ in range(2):
+        together = replay_episodes(datas + datas[:1], LaneSet(lanes))
+        for i, rs in enumerate(together):
+            assert all(same(r, a) for r, a in zip(rs, alone[i % len(datas)], strict=True)), i
+    assert all(c.gen > 0 for d in datas for cs in d._views["plans"].values() for c in cs)
+
+
 def test_speculative_adopts_a_verification_that_arrives_while_a_later_draft_is_awaited(tmp_path: Path) -> None:
     # one agent, every draft wrong: the verification of the first draft arrives while the agent
     # waits on its second draft for the same decision; the verified plan must then run

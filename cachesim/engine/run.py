@@ -453,6 +453,7 @@ class _Call:
         data = self.data
         while again:
             todo = np.array(again, dtype=np.int64)
+            self.hint = self.hint.copy()  # a kept batch's arguments keep the old one, with its offsets
             self.hint[todo] *= 2
             self.caps = None
             self.n_draws *= 2
@@ -529,25 +530,23 @@ def _lists_of(items: list[tuple], compiled: bool) -> list[tuple[Any, int]]:
 class _Batch:
     """The kernel calls of a list of episodes for one lane set, prepared for one kernel call
     per kernel (:func:`~cachesim.engine.loop.run_calls`): the calls' arguments in one list and
-    the offsets of each call's outputs in the stacked output arrays."""
+    the offsets of each call's outputs in the stacked output arrays. A call replayed again with
+    larger buffers (:meth:`_Call.retry`) makes the batch stale; until it is rebuilt its
+    arguments are the call's old ones, which only make the kernel ask for larger buffers again."""
 
     def __init__(self, calls: list[list[_Call]]) -> None:
         self.n_episodes = len(calls)
         flat = [(e, c) for e, cs in enumerate(calls) for c in cs]
         self.gens = [(c, c.gen) for _, c in flat]
         self.runs: list[tuple[Any, Any, list[tuple[int, _Call]], np.ndarray, tuple[int, int, int, int]]] = []
-        i = 0
-        while i < len(flat):
-            fn = flat[i][1].fn
-            j = i
-            while j < len(flat) and flat[j][1].fn is fn:
-                j += 1
-            part = flat[i:j]
+        by_fn: dict[int, list[tuple[int, _Call]]] = {}
+        for e, c in flat:
+            by_fn.setdefault(id(c.fn), []).append((e, c))
+        for part in by_fn.values():
             k = 0
             for lst, n in _lists_of([c.item() for _, c in part], part[0][1].g.compiled):
-                self.runs.append((fn, lst, *self._offsets(part[k:k + n])))
+                self.runs.append((part[0][1].fn, lst, *self._offsets(part[k:k + n])))
                 k += n
-            i = j
 
     @staticmethod
     def _offsets(calls: list[tuple[int, _Call]]) -> tuple[list[tuple[int, _Call]], np.ndarray, tuple[int, int, int, int]]:
