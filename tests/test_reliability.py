@@ -495,7 +495,8 @@ def test_fuzz_validate_and_the_reader_agree(tmp_path: Path, edits) -> None:
         if at == 7:
             record[name if name in record else "step_budget"] = value
         elif name == "held":
-            messages[at][1]["metadata"] = {**(messages[at][1].get("metadata") or {}), "held": value}
+            meta = messages[at][1].get("metadata")
+            messages[at][1]["metadata"] = {**(meta if isinstance(meta, dict) else {}), "held": value}
         else:
             messages[at][1][name] = value
     path = write_raw(tmp_path / "fuzz.mcap", record, messages)
