@@ -22,6 +22,8 @@ import sys
 import types
 from typing import Any
 
+from numba.typed import List
+
 LATE: dict[str, tuple[str, str]] = {
     "S_alloc": ("S", "alloc"), "S_begin": ("S", "begin"), "S_on_decision": ("S", "on_decision"),
     "S_on_answer": ("S", "on_answer"), "S_on_timer": ("S", "on_timer"), "S_on_plan_end": ("S", "on_plan_end"),
@@ -131,6 +133,25 @@ def _digest(modules: list[str]) -> str:
 
 
 _KERNELS: dict[tuple, Any] = {}
+_LISTS: dict[int, tuple[Any, Any]] = {}
+
+
+def _new_list(item):  # pragma: no cover - compiled
+    out = List()
+    out.append(item)
+    return out
+
+
+def _append(lst, item):  # pragma: no cover - compiled
+    lst.append(item)
+
+
+def list_functions(fn: Any) -> tuple[Any, Any]:
+    """``(new, append)``: the compiled functions that make (from its first item) and extend the
+    typed list of calls the compiled kernel ``fn`` takes. Each kernel has its own, compiled and
+    cached on disk under its name, so a plug-in's types in one kernel's list never enter the
+    cache index another process loads."""
+    return _LISTS[id(fn)]
 
 
 def kernel(strategy: str, policy: str, delay: str, *, compiled: bool = True,
@@ -160,6 +181,12 @@ def kernel(strategy: str, policy: str, delay: str, *, compiled: bool = True,
         digest = _digest(sorted(linker.used | {__name__, borrow.__name__}))
         fn.__qualname__ = f"run_calls_{hooks['S'].__name__.rsplit('.', 1)[-1]}_{digest}"
         fn = numba.njit(cache=True)(fn)
+        helpers = []
+        for h in (_new_list, _append):
+            copy = types.FunctionType(h.__code__, h.__globals__, h.__name__)
+            copy.__qualname__ = f"{h.__name__.strip('_')}_{fn.__qualname__}"
+            helpers.append(numba.njit(cache=True)(copy))
+        _LISTS[id(fn)] = (helpers[0], helpers[1])
     _KERNELS[key] = fn
     return fn
 

@@ -20,12 +20,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
-from numba.typed import List
 
 from cachesim.draws import draw_buffers
 from cachesim.engine import layout as L
-from cachesim.engine.link import jit_disabled, kernel
+from cachesim.engine.link import jit_disabled, kernel, list_functions
 from cachesim.engine_config import BLOCKING_MODES, EngineConfig  # noqa: F401 - re-exported by cachesim.engine
 from cachesim.episode_data import EpisodeData
 from cachesim.errors import CachesimError, ConfigError
@@ -469,7 +467,7 @@ class _Call:
             g = self.g
             item = (self.ep, g.sd, g.pd, *(x[todo] for x in self.args), self.U, self.Z, self.seed_of[todo], h)
             off = np.array([[0, 0, 0, 0, data.n_agents, cap_ev, cap_pl]], dtype=np.int64)
-            self.fn(_lists_of([item], self.g.compiled)[0][0], OUT_S, OUT_C.reshape(-1, L.N_C),
+            self.fn(_lists_of([item], self.fn, self.g.compiled)[0][0], OUT_S, OUT_C.reshape(-1, L.N_C),
                     OUT_EV.reshape(-1, L.EV_COLS), OUT_PL.reshape(-1, L.PL_COLS), off)
             again = self.collect(OUT_S, OUT_C, OUT_EV, OUT_PL, out, todo.tolist())
 
@@ -480,18 +478,6 @@ class _Call:
             return
         self.U = np.stack([b[0][:, :self.n_draws] for b in bufs])
         self.Z = np.stack([b[1][:self.n_draws] for b in bufs])
-
-
-@njit(cache=True)
-def _new_list(item):  # pragma: no cover - compiled
-    out = List()
-    out.append(item)
-    return out
-
-
-@njit(cache=True)
-def _append(lst, item):  # pragma: no cover - compiled
-    lst.append(item)
 
 
 def _signature(x: Any) -> Any:
@@ -508,21 +494,22 @@ def _signature(x: Any) -> Any:
     return type(x)
 
 
-def _lists_of(items: list[tuple], compiled: bool) -> list[tuple[Any, int]]:
-    """``items`` in the containers the kernel takes, in order, with the number of items of
+def _lists_of(items: list[tuple], fn: Any, compiled: bool) -> list[tuple[Any, int]]:
+    """``items`` in the containers kernel ``fn`` takes, in order, with the number of items of
     each: typed lists (compiled) of consecutive items of one numba type each (:func:`_signature`:
     no item is cast to another's type), or one Python list (plain Python)."""
     if not compiled:
         return [(items, len(items))]
+    new, append = list_functions(fn)
     out: list[tuple[Any, int]] = []
     last = None
     for it in items:
         sig = _signature(it)
         if sig != last:
-            out.append((_new_list(it), 1))
+            out.append((new(it), 1))
             last = sig
         else:
-            _append(out[-1][0], it)
+            append(out[-1][0], it)
             out[-1] = (out[-1][0], out[-1][1] + 1)
     return out
 
@@ -544,7 +531,7 @@ class _Batch:
             by_fn.setdefault(id(c.fn), []).append((e, c))
         for part in by_fn.values():
             k = 0
-            for lst, n in _lists_of([c.item() for _, c in part], part[0][1].g.compiled):
+            for lst, n in _lists_of([c.item() for _, c in part], part[0][1].fn, part[0][1].g.compiled):
                 self.runs.append((part[0][1].fn, lst, *self._offsets(part[k:k + n])))
                 k += n
 
