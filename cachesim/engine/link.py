@@ -22,6 +22,8 @@ import sys
 import types
 from typing import Any
 
+from numba.typed import List
+
 LATE: dict[str, tuple[str, str]] = {
     "S_alloc": ("S", "alloc"), "S_begin": ("S", "begin"), "S_on_decision": ("S", "on_decision"),
     "S_on_answer": ("S", "on_answer"), "S_on_timer": ("S", "on_timer"), "S_on_plan_end": ("S", "on_plan_end"),
@@ -131,11 +133,31 @@ def _digest(modules: list[str]) -> str:
 
 
 _KERNELS: dict[tuple, Any] = {}
+_LISTS: dict[int, tuple[Any, Any]] = {}
+
+
+def _new_list(item):  # pragma: no cover - compiled
+    out = List()
+    out.append(item)
+    return out
+
+
+def _append(lst, item):  # pragma: no cover - compiled
+    lst.append(item)
+
+
+def list_functions(fn: Any) -> tuple[Any, Any]:
+    """``(new, append)``: the compiled functions that make (from its first item) and extend the
+    typed list of calls the compiled kernel ``fn`` takes. Each kernel has its own, compiled and
+    cached on disk under its name, so a plug-in's types in one kernel's list never enter the
+    cache index another process loads."""
+    return _LISTS[id(fn)]
 
 
 def kernel(strategy: str, policy: str, delay: str, *, compiled: bool = True,
            extra: dict[str, dict[str, Any]] | None = None) -> Any:
-    """``run_lanes`` (:func:`cachesim.engine.loop.run_lanes`) bound to the hook modules named
+    """``run_calls`` (:func:`cachesim.engine.loop.run_calls`, :func:`~cachesim.engine.loop.run_lanes`
+    for a list of episodes) bound to the hook modules named
     ``strategy``, ``policy`` and ``delay``; compiled, or plain Python. ``extra`` sets more
     globals per module name in the copies (for instance a policy's Python scoring function, which
     only the plain-Python kernel can call)."""
@@ -151,14 +173,20 @@ def kernel(strategy: str, policy: str, delay: str, *, compiled: bool = True,
     if not compiled:
         extra[loop.__name__] = {**extra.get(loop.__name__, {}), "Job": loop.PyJob, **refs.PLAIN}
     linker = _Linker(hooks, compiled, extra)
-    fn = linker.function(loop.run_lanes)
+    fn = linker.function(loop.run_calls)
     linker.fill()
     if compiled:
         import numba
 
         digest = _digest(sorted(linker.used | {__name__, borrow.__name__}))
-        fn.__qualname__ = f"run_lanes_{hooks['S'].__name__.rsplit('.', 1)[-1]}_{digest}"
+        fn.__qualname__ = f"run_calls_{hooks['S'].__name__.rsplit('.', 1)[-1]}_{digest}"
         fn = numba.njit(cache=True)(fn)
+        helpers = []
+        for h in (_new_list, _append):
+            copy = types.FunctionType(h.__code__, h.__globals__, h.__name__)
+            copy.__qualname__ = f"{h.__name__.strip('_')}_{fn.__qualname__}"
+            helpers.append(numba.njit(cache=True)(copy))
+        _LISTS[id(fn)] = (helpers[0], helpers[1])
     _KERNELS[key] = fn
     return fn
 
