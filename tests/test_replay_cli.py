@@ -219,3 +219,14 @@ def test_out_writes_a_run_folder(two_folders, tmp_path: Path, capsys: pytest.Cap
     assert not list(tmp_path.glob(".*.tmp"))
     code, _, err = run_cli(capsys, *args, "--out", str(tmp_path / "b"))
     assert code == 2 and "--out" in err and "not an empty folder" in err
+
+
+def test_the_reference_rules_are_switched_by_flags(capsys: pytest.CaptureFixture[str]) -> None:
+    d = Path(__file__).resolve().parents[1] / "traces" / "tdw-mat" / "gpt-5"
+    base = (str(d), "--prefill", str(d / "train"), "--strategy", "agenticcache", "--json")
+    on = json.loads(run_cli(capsys, *base)[1])["strategies"]["agenticcache"]
+    off = json.loads(run_cli(capsys, *base, "--no-reorder", "--no-skip-unproductive")[1])["strategies"]["agenticcache"]
+    assert on["reordered"] > 0 and on["skipped"] > 0
+    assert off["reordered"] == 0 and off["skipped"] == 0
+    assert on["config"]["engine"]["reorder"] and not off["config"]["engine"]["reorder"]
+    assert not off["config"]["engine"]["skip_unproductive"]

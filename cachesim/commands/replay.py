@@ -62,6 +62,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="world: a blocking LLM wait pauses the environment for every agent (the recorded "
                         "synchronous loop); agent: only the waiting agent idles (default: %(default)s)")
     p.add_argument("--undo-steps", type=int, default=0, help="steps spent undoing a wrong plan (default: 0)")
+    p.add_argument("--skip-unproductive", action=argparse.BooleanOptionalAction, default=EngineConfig().skip_unproductive,
+                   help="a plan the recorded planner did not choose that is the agent's next productive one "
+                        "serves it and skips the unproductive decisions before it (docs/model.md; default: on)")
+    p.add_argument("--reorder", action=argparse.BooleanOptionalAction, default=EngineConfig().reorder,
+                   help="such a plan may serve a later productive decision before the agent's next sub-goal, out "
+                        "of order (docs/model.md; default: on)")
     p.add_argument("--model", default=None, help="planner model queried (default: each trace's own)")
     add_model_file_option(p)
     p.add_argument("--prices", default=None, metavar="FILE", help="JSON {model: [usd_in_per_1M, usd_out_per_1M]} added to the defaults")
@@ -224,7 +230,8 @@ def run(args: argparse.Namespace) -> int:
         check_output(args.events, option="--events", inputs=inputs, magic=PARQUET_MAGIC, kind="Parquet file")
     episodes = list(read_episodes(some_traces(paths, args.traces)))
     prices = PriceTable.load(args.prices) if args.prices else None
-    engine = EngineConfig(blocking=args.blocking, undo_steps=args.undo_steps)
+    engine = EngineConfig(blocking=args.blocking, undo_steps=args.undo_steps, skip_unproductive=args.skip_unproductive,
+                          reorder=args.reorder)
     policy = args.policy.replace(";", ",") if args.policy else None
     results = {}
     for n in names:
