@@ -53,8 +53,9 @@ which may be set on its own:
 
 ``first``: a plan type the cache runs before any lookup whenever it is executable at the pending
 decision and has not already run wrong for it (CoELA's "put first": ``put into container``,
-the default under the ``coela`` loop; ``""``: none, the other loops' default; ``"loop"``: by
-the loop model). A trace without that plan type is unaffected by the loop's default; a type
+the default under the ``coela`` loop; COMBO's fast track: ``place_on_plate`` or
+``place_in_puzzle_A``, whichever the trace has, under ``combo``; ``""``: none, the other loops'
+default; ``"loop"``: by the loop model). A trace without that plan type is unaffected by the loop's default; a type
 named explicitly must be one of the trace's.
 
 Decision: a kept answer (``apply="next"``) runs first, if still executable. Otherwise the policy
@@ -208,8 +209,11 @@ UNBOUNDED = 1 << 40
 CacheData = namedtuple("CacheData", ["next_oracle", "first"])
 """``next_oracle[row]``: the agent's first decision at or after ``row`` with an oracle call (its
 ``row_end`` if none); ``first[0]``: the plan type id of the ``first`` knob, or -1."""
-FIRST_BY_LOOP: dict[str, str] = {"coela": "put into container"}
-"""The ``first`` plan type of each loop model that has one (``MECHANICS.md`` 1.5, ``access()``)."""
+FIRST_BY_LOOP: dict[str, tuple[str, ...]] = {"coela": ("put into container",),
+                                              "combo": ("place_on_plate", "place_in_puzzle_A")}
+"""The ``first`` plan types of each loop model that has some, the first of them the trace has: CoELA's
+"put first" (``MECHANICS.md`` 1.5, ``access()``), COMBO's fast track of place-on-plate and
+place-in-puzzle candidates (2.5)."""
 CacheState = namedtuple("CacheState", ["s", "m", "o"])
 """Per agent ``s[a, ...]``: the columns below; ``m[M_*]``: the job's resolved loop knobs; ``o``:
 the oracle's state."""
@@ -266,7 +270,8 @@ class AgenticCacheStrategyConfig:
 
 def prepare(data, cfg):
     loop = data.info.loop if cfg.loop == "trace" else cfg.loop
-    name = FIRST_BY_LOOP.get(loop, "") if cfg.first == "loop" else cfg.first
+    names = FIRST_BY_LOOP.get(loop, ()) if cfg.first == "loop" else (cfg.first,)
+    name = next((n for n in names if n in data.info.plan_types), names[0] if names else "")
     if name and cfg.first != "loop" and name not in data.info.plan_types:
         raise ConfigError(f"agenticcache strategy: first={name!r} is not a plan type of episode "
                           f"{data.info.episode_id!r} ({', '.join(data.info.plan_types)})")
