@@ -95,6 +95,29 @@ def test_lanes_equal_separate_replays(corpus: tuple[list, list]) -> None:
         assert res.events.equals(alone.events)
 
 
+def test_lanes_that_replay_the_same_run_once(corpus: tuple[list, list]) -> None:
+    """Without updates or replacement the updater's period is unused: such lanes differing only in
+    it replay once (the moonshot's static ablation), each result still what it gives alone."""
+    from cachesim.engine import LaneSet
+
+    evals, train = corpus
+    warm = resolve_warm_start(train, 2)
+    static = [plan_lane(f"agenticcache:updates=false,replacement=false,loop=textbook,period_factor={p}", None,
+                        "lognormal", 0, warm=warm) for p in (0.5, 2.0, 4.0)]
+    live = [plan_lane(f"agenticcache:loop=textbook,period_factor={p}", None, "lognormal", 0, warm=warm)
+            for p in (0.5, 4.0)]
+    lanes = static + live
+    ls = LaneSet(lanes)
+    assert ls.distinct is not None and len(ls.distinct) == 3 and ls.alias == [0, 0, 0, 1, 2]
+    assert LaneSet(live).distinct is None
+    together = replay_many(evals, lanes)
+    for lane, res in zip(lanes, together, strict=True):
+        alone = replay_many(evals, [lane])[0]
+        assert res.totals == alone.totals and res.events.equals(alone.events)
+        assert res.config["strategy"] == alone.config["strategy"]
+    assert together[0].totals == together[2].totals and together[3].totals != together[4].totals
+
+
 def test_episodes_replayed_in_one_call_equal_each_alone(corpus: tuple[list, list],
                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     """replay_episodes (one kernel call for a list of episodes) gives each episode what

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -151,6 +151,18 @@ def _lane_key(lane: Lane) -> tuple:
     return (lane.strategy, lane.policy, id(lane.warm), lane.delay, lane.engine, lane.seed, lane.target_model)
 
 
+def canonical_strategy(cfg: Any) -> Any:
+    """``cfg`` after its strategy module's optional ``canonical`` (a knob that has no effect under
+    the others set to its default): two configurations equal after it replay the same."""
+    canon = getattr(_module(cfg, "strategy"), "canonical", None)
+    return cfg if canon is None else canon(cfg)
+
+
+def _replays_as(lane: Lane) -> tuple:
+    """A key equal for two lanes whose replays are the same (:func:`canonical_strategy`)."""
+    return _lane_key(replace(lane, strategy=canonical_strategy(lane.strategy)))
+
+
 _PLANS_KEPT = 8
 """Prepared calls an episode keeps (the most recent lane sets)."""
 
@@ -238,6 +250,17 @@ class LaneSet:
         self.classes = list(classes.values())
         """Lanes that share a kernel call on any episode, whatever it is."""
         self._packed: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
+        first: dict[tuple, int] = {}
+        owner = [first.setdefault(_replays_as(ln), i) for i, ln in enumerate(self.lanes)]
+        self.distinct: LaneSet | None = None
+        """With lanes that replay the same (:func:`_replays_as`), the lane set of the first of
+        each, which the kernel replays in their place; ``self.alias[i]``: lane ``i``'s index in it."""
+        self.alias: list[int] = []
+        if len(first) < len(self.lanes):
+            firsts = sorted(first.values())
+            at = {lane: k for k, lane in enumerate(firsts)}
+            self.alias = [at[o] for o in owner]
+            self.distinct = LaneSet([self.lanes[i] for i in firsts], jit=self.use_jit)
 
     @classmethod
     def of(cls, lanes: Sequence[Lane], *, jit: bool | None = None) -> LaneSet:
@@ -293,6 +316,8 @@ def replay_episodes(datas: Sequence[EpisodeData], lanes: Sequence[Lane] | LaneSe
     datas = list(datas)
     if not datas:
         return []
+    if ls.distinct is not None:
+        return [[res[k] for k in ls.alias] for res in replay_episodes(datas, ls.distinct)]
     key = (ls.key, tuple(id(d) for d in datas))
     kept = datas[0]._views.setdefault("batches", {})
     hit = kept.get(key)

@@ -95,7 +95,7 @@ Ablations: ``updates=False`` freezes the cache (no insert, confirmation or corre
 from __future__ import annotations
 
 from collections import namedtuple
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
@@ -284,6 +284,15 @@ def prepare(data, cfg):
                 k = r
             nxt[r] = k
     return CacheData(nxt, np.array([first], dtype=np.int64))
+
+
+def canonical(cfg: AgenticCacheStrategyConfig) -> AgenticCacheStrategyConfig:
+    """``cfg`` with the knobs that change nothing under its others at their defaults (without
+    updates or replacement no query is ever periodic, so the period is unused): lanes equal
+    after it replay once (:func:`cachesim.engine.run.replay_episodes`)."""
+    if cfg.updates or cfg.replacement:
+        return cfg
+    return replace(cfg, query_period=None, period_factor=AgenticCacheStrategyConfig.period_factor)
 
 
 def pack(cfg: AgenticCacheStrategyConfig) -> tuple[np.ndarray, np.ndarray]:

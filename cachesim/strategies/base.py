@@ -18,6 +18,8 @@ Python that numba compiles (see ``docs/plugins.md``):
 ``on_answer(j, q)``                 a query it issued has arrived
 ``on_timer(j, agent, tag)``         a timer it set with ``timer`` fired
 ``on_plan_end(j, agent, right)``    a plan ended (before the next decision)
+``canonical(cfg)`` (optional)       ``cfg`` with the knobs that change nothing under its others
+                                    reset: lanes equal after it replay once
 
 ``j`` is the job (:data:`cachesim.engine.loop.Job`); the actions are the functions of
 :mod:`cachesim.engine.loop`. ``uses_policy`` says whether the strategy consults a policy (the

@@ -22,6 +22,7 @@ from pathlib import Path
 import polars as pl
 
 from cachesim.argcheck import PATH, expect
+from cachesim.engine.run import canonical_strategy
 from cachesim.errors import ConfigError
 from cachesim.sweep.config import SweepPlan, Trial, load_sweep
 from cachesim.sweep.executors import Executor, cpu_count, make_executor, prestart
@@ -154,6 +155,7 @@ def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bo
         by_corpus.setdefault(t.corpus, []).append(t)
     tasks = []
     for name, group in by_corpus.items():
+        group = _alike_together(group)
         c = plan.corpora[name]
         streaming = stream if stream is not None else c.n_bytes > CACHE_FILE_BYTES
         ref = CorpusRef(name=c.name, fingerprint=c.fingerprint, traces=c.traces, n_bytes=c.n_bytes,
@@ -167,6 +169,19 @@ def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bo
         for i in range(0, len(group), size):
             tasks.append(Task(ref, tuple(_task(plan, t) for t in group[i:i + size]), plan.models))
     return tasks
+
+
+def _alike_together(group: list[Trial]) -> list[Trial]:
+    """``group`` with the trials that replay the same (equal after
+    :func:`cachesim.engine.run.canonical_strategy`) right after the first of them, the plan's
+    order otherwise kept: a task's lanes then hold them together, and the engine replays them
+    once."""
+    first: dict[tuple, int] = {}
+    rank = [first.setdefault((canonical_strategy(t.strategy), t.policy, t.warm, t.delay, t.engine, t.seed,
+                              t.target_model), i) for i, t in enumerate(group)]
+    if len(first) == len(group):
+        return group
+    return [group[i] for i in sorted(range(len(group)), key=lambda i: (rank[i], i))]
 
 
 def _task(plan: SweepPlan, t: Trial) -> TrialTask:
