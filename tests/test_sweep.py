@@ -17,6 +17,7 @@ import pytest
 from polars.testing import assert_frame_equal
 
 from cachesim.cli import main as cli_main
+from cachesim.engine import EngineConfig
 from cachesim.errors import ConfigError
 from cachesim.replay import replay
 from cachesim.sweep import (
@@ -30,6 +31,7 @@ from cachesim.sweep import (
 from cachesim.sweep.grid import range_values
 from cachesim.sweep.store import TMP_PREFIX
 from cachesim.sweep.summary import configurations, pareto_front
+from cachesim.sweep.worker import TrialTask
 from cachesim.synth.generator import generate
 from cachesim.warmstart import resolve_warm_start
 
@@ -497,3 +499,45 @@ def test_example_ablation_on_a_small_bundle(tmp_path: Path) -> None:
     assert s.configs.height == 25
     assert math.isclose(s.configs["episodes"].sum(), 50)
     assert os.path.isdir(tmp_path / "out")
+
+
+def _trial_task(i: int, columns: tuple) -> TrialTask:
+    return TrialTask(id=f"t{i}", strategy=None, policy=None, warm=None, delay=None, engine=EngineConfig(), seed=0,
+                     target_model=None, columns=columns)
+
+
+@pytest.mark.parametrize("same", [True, False])
+def test_trial_columns_are_those_of_concatenating_each_trials_frame(same: bool) -> None:
+    """The rows of a task are each trial's frame with its columns in front, as concatenating them
+    one trial at a time with ``diagonal_relaxed`` gives: whether or not the trials carry the same
+    columns (the first is the common case, built without concatenating)."""
+    from cachesim.sweep.worker import DTYPES, _with_trial_columns
+
+    cols = [(("strategy", "agenticcache", "str"), ("updates", i % 2 == 0, "bool"), ("scale", 0.5 * i, "float"))
+            for i in range(3)]
+    if not same:
+        cols[1] = (("strategy", "sync", "str"), ("seed_x", 7, "int"))
+    trials = tuple(_trial_task(i, c) for i, c in enumerate(cols))
+    n_eps = 2
+    frame = pl.DataFrame({"episode": [0, 1] * 3, "decisions": list(range(6))})
+    got = _with_trial_columns(frame, trials, n_eps)
+    parts = []
+    for k, t in enumerate(trials):
+        head = pl.DataFrame([pl.Series(n, [v] * n_eps, dtype=DTYPES[d]) for n, v, d in t.columns])
+        parts.append(pl.concat([head, frame[k * n_eps:(k + 1) * n_eps]], how="horizontal"))
+    want = pl.concat(parts, how="diagonal_relaxed")
+    assert got.columns == want.columns
+    assert got.equals(want)
+
+
+def test_conform_orders_and_fills_columns() -> None:
+    from cachesim.sweep.store import conform
+
+    rows = pl.DataFrame({"b": [1, 2], "a": ["x", "y"]})
+    same = conform(rows, {"a": pl.String, "b": pl.Int64})
+    assert same.columns == ["a", "b"] and same["b"].to_list() == [1, 2]
+    wider = conform(rows, {"a": pl.String, "b": pl.Float64, "c": pl.Int64})
+    assert wider.schema == {"a": pl.String, "b": pl.Float64, "c": pl.Int64}
+    assert wider["c"].to_list() == [None, None]
+    with pytest.raises(ValueError, match="outside"):
+        conform(rows, {"a": pl.String})

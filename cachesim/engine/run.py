@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -113,7 +113,10 @@ def _pack(mod: Any, cfg: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _stack(rows: Sequence[np.ndarray], dtype: Any) -> np.ndarray:
-    width = max((len(r) for r in rows), default=1) or 1
+    widths = {len(r) for r in rows}
+    if len(widths) == 1 and 0 not in widths:
+        return np.array(rows, dtype=dtype).reshape(len(rows), -1)
+    width = max(widths, default=1) or 1
     out = np.zeros((len(rows), width), dtype=dtype)
     for i, r in enumerate(rows):
         out[i, :len(r)] = r
@@ -151,16 +154,33 @@ def _lane_key(lane: Lane) -> tuple:
     return (lane.strategy, lane.policy, id(lane.warm), lane.delay, lane.engine, lane.seed, lane.target_model)
 
 
+_CANON: dict[Any, Any] = {}
+_CANON_MAX = 65536
+
+
 def canonical_strategy(cfg: Any) -> Any:
     """``cfg`` after its strategy module's optional ``canonical`` (a knob that has no effect under
     the others set to its default): two configurations equal after it replay the same."""
+    try:
+        hit = _CANON.get(cfg)
+    except TypeError:
+        hit = None
+    if hit is not None:
+        return hit
     canon = getattr(_module(cfg, "strategy"), "canonical", None)
-    return cfg if canon is None else canon(cfg)
+    out = cfg if canon is None else canon(cfg)
+    try:
+        if len(_CANON) >= _CANON_MAX:
+            _CANON.pop(next(iter(_CANON)))
+        _CANON[cfg] = out
+    except TypeError:
+        pass
+    return out
 
 
 def _replays_as(lane: Lane) -> tuple:
     """A key equal for two lanes whose replays are the same (:func:`canonical_strategy`)."""
-    return _lane_key(replace(lane, strategy=canonical_strategy(lane.strategy)))
+    return (canonical_strategy(lane.strategy), *_lane_key(lane)[1:])
 
 
 _PLANS_KEPT = 8
@@ -185,7 +205,24 @@ class _Static:
 _NO_DRAFT = object()
 
 
+_STATICS: dict[tuple, _Static] = {}
+_STATICS_MAX = 65536
+
+
 def _static(lane: Lane, use_jit: bool) -> _Static:
+    key = (lane.strategy, lane.policy, lane.delay, use_jit)
+    try:
+        hit = _STATICS.get(key)
+    except TypeError:
+        return _resolve_static(lane, use_jit)
+    if hit is None:
+        if len(_STATICS) >= _STATICS_MAX:
+            _STATICS.pop(next(iter(_STATICS)))
+        hit = _STATICS[key] = _resolve_static(lane, use_jit)
+    return hit
+
+
+def _resolve_static(lane: Lane, use_jit: bool) -> _Static:
     uses = getattr(lane.strategy, "uses_policy", False)
     extra = _scoring_extra(lane.policy) if uses else {}
     return _Static(_module(lane.strategy, "strategy"),

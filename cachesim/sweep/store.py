@@ -101,7 +101,7 @@ class ResultStore:
 
     def _write_part(self, name: str, rows: pl.DataFrame) -> Path:
         tmp = self.root / f"{TMP_PREFIX}{name}"
-        rows.write_parquet(tmp, compression="zstd", statistics=True)
+        rows.write_parquet(tmp, compression="zstd", compression_level=1, statistics=True)
         with open(tmp, "rb+") as f:      # on disk before it is renamed: a crash leaves it whole or absent
             os.fsync(f.fileno())
         final = self.root / name
@@ -180,6 +180,8 @@ def unify_schemas(a: Mapping[str, pl.DataType], b: Mapping[str, pl.DataType]) ->
         return dict(a)
     if not a:
         return dict(b)
+    if all(a.get(n) == t for n, t in b.items()):
+        return dict(a)
     return dict(pl.concat([pl.DataFrame(schema=dict(a)), pl.DataFrame(schema=dict(b))],
                           how="diagonal_relaxed").schema)
 
@@ -189,6 +191,9 @@ def conform(rows: pl.DataFrame, schema: Mapping[str, pl.DataType]) -> pl.DataFra
     extra = set(rows.columns) - set(schema)
     if extra:
         raise ValueError(f"rows hold columns outside the folder's schema: {sorted(extra)}")
+    have = rows.schema
+    if len(have) == len(schema) and all(have.get(n) == t for n, t in schema.items()):
+        return rows if list(have) == list(schema) else rows.select(list(schema))
     return rows.select([pl.col(n).cast(t) if n in rows.columns else pl.lit(None, dtype=t).alias(n)
                         for n, t in schema.items()])
 

@@ -198,6 +198,13 @@ def _trial_major(sizes: list[int], n_trials: int) -> np.ndarray:
 def _with_trial_columns(frame: pl.DataFrame, trials: tuple[TrialTask, ...], n_eps: int) -> pl.DataFrame:
     """``frame`` (``n_eps`` rows per trial, trial by trial) with each trial's columns in front,
     as concatenating each trial's frame with its columns (``diagonal_relaxed``) gives."""
+    shape = [(n, d) for n, _, d in trials[0].columns]
+    if all([(n, d) for n, _, d in t.columns] == shape for t in trials):
+        index = pl.Series(np.repeat(np.arange(len(trials)), n_eps))
+        table = pl.DataFrame([pl.Series(n, [t.columns[k][1] for t in trials], dtype=DTYPES[d])
+                              for k, (n, d) in enumerate(shape)])[index]
+        names = [n for n, _ in shape]
+        return pl.concat([table, frame.select([c for c in frame.columns if c not in names])], how="horizontal")
     names: list[str] = []
     for t in trials:
         names.extend(n for n, _, _ in t.columns if n not in names)
