@@ -72,6 +72,8 @@ class ReadableNgramCache:
         self.caches: list[dict[int, list[Entry]]] = []
         self.nconf: list[list[int]] = []
         self.ncand: list[list[int]] = []
+        self.nconf0: list[list[int]] = []
+        self.ncand0: list[list[int]] = []
         compiled: dict[str | None, tuple] = {}
         for role in sorted(set(roles), key=lambda r: r or ""):
             compiled[role] = self._compile_role(role)
@@ -81,6 +83,8 @@ class ReadableNgramCache:
                                 for ctx, g in groups.items()})
             self.nconf.append(list(conf))
             self.ncand.append(list(cand))
+            self.nconf0.append(list(conf))
+            self.ncand0.append(list(cand))
         start = 0
         for _ in range(cfg.order - 1):
             start = start * self.B + self.T
@@ -160,44 +164,61 @@ class ReadableNgramCache:
             return True
         return all(lo <= x <= hi for lo, x, hi in zip(e.lo, self.state[row], e.hi, strict=True))
 
-    def _score(self, c: int, t: int, count: int, by_count: bool = False) -> float:
-        k = self.ncand[c][t]
-        conf = self.nconf[c][t]
+    def _rate(self, c: int, t: int, frozen: bool) -> tuple[int, int, float]:
+        """``(N_cand, N_conf, importance)`` of type ``t`` in cache ``c``: live, or the warm
+        start's (0.5 for a type it never counted)."""
+        if frozen:
+            k, conf = self.ncand0[c][t], self.nconf0[c][t]
+            return k, conf, conf / k if k else 0.5
+        k, conf = self.ncand[c][t], self.nconf[c][t]
+        return k, conf, conf / k if k else 1.0
+
+    def _score(self, c: int, t: int, count: int, by_count: bool = False, frozen: bool = False) -> float:
+        k, conf, rate = self._rate(c, t, frozen)
         scoring = "C" if by_count else self.cfg.scoring
         if callable(scoring):
             return float(scoring(count, conf, k))
         if scoring == "C*I":
-            return count * (conf / k) if k else float(count)
+            return count * rate if (k or frozen) else float(count)
         if scoring == "C":
             return float(count)
-        return conf / k if k else 1.0
+        return rate
 
-    def predict(self, agent: int, ctx: int, row: int, exclude: int = 0, relax: int = 0) -> int:
+    def predict(self, agent: int, ctx: int, row: int, exclude: int = 0, relax: int = 0, fast: int = 0) -> int:
         by_count = bool(relax & 4)
+        frozen = bool(relax & 8)
+        rate1 = bool(relax & 16)
         relax &= 3
+        count_cand = relax != 1 and not frozen
         c = self.cache_of[agent]
         allowed = (self.data.avail[row] if self.cfg.respect_available else self.data.all_types_mask) & ~exclude
         best: Entry | None = None
         best_score = -math.inf
         best_count = 0
+        best_fast = False
         ties = 0
         total = 0
         for e in sorted(self.caches[c].get(ctx, []), key=lambda e: e.next):
             if not (allowed >> e.next) & 1 or not (relax != 0 or self._admits(e, row)):
                 continue
-            s = self._score(c, e.next, e.count, by_count)
-            if self.cfg.candidates == "cache" and relax != 1:
+            s = self._score(c, e.next, e.count, by_count, frozen)
+            k, conf, _ = self._rate(c, e.next, frozen)
+            is_fast = bool((fast >> e.next) & 1) or (rate1 and k > 0 and conf >= k)
+            if self.cfg.candidates == "cache" and count_cand:
                 self.ncand[c][e.next] += 1
             total += e.count
-            if s > best_score or (s == best_score and e.count > best_count):
-                best, best_score, best_count, ties = e, s, e.count, 1
-            elif s == best_score and e.count == best_count:
-                ties += 1
-                if self.uniform() * ties < 1.0:
-                    best = e
-        if best is not None and self.cfg.min_share and best.count < self.cfg.min_share * total:
+            if is_fast and not best_fast:
+                best, best_score, best_count, best_fast, ties = e, s, e.count, True, 1
+            elif is_fast == best_fast:
+                if s > best_score or (s == best_score and e.count > best_count):
+                    best, best_score, best_count, ties = e, s, e.count, 1
+                elif s == best_score and e.count == best_count:
+                    ties += 1
+                    if self.uniform() * ties < 1.0:
+                        best = e
+        if best is not None and not best_fast and self.cfg.min_share and best.count < self.cfg.min_share * total:
             best = None
-        if self.cfg.candidates == "available" and relax != 1:
+        if self.cfg.candidates == "available" and count_cand:
             for t in self.data.avail_types[row]:
                 self.ncand[c][t] += 1
         if best is None:

@@ -228,6 +228,35 @@ def test_coelas_put_first_runs_an_executable_type_before_any_lookup(tmp_path: Pa
     assert on["right_hits"] != off["right_hits"]
 
 
+def test_fast_types_and_rate_one_candidates_are_taken_before_the_best_scored(tmp_path: Path) -> None:
+    # warm start: start -> x (5), x -> y (9), x -> z (1); the reference runs x then z. The lookup
+    # after x ranks y first (a wrong hit); z runs instead when it is a fast type, or when its
+    # warm-start selection rate is 1.0 under fast=rate1. A fast type the cache does not list for
+    # the context is never run (w), unlike first.
+    from cachesim.policies import Seed, WarmStart
+
+    plans = [_plan("x", 5, 1.0), _plan("z", 5, 1.0)]
+    ep = write_episode(tmp_path / "f.mcap", {"a": plans}, available={"a": [["x"], ["y", "z", "w"]]},
+                       types=("x", "y", "z", "w"))
+    warm = WarmStart(order=2, seeds=(Seed(None, (None,), "x", 5, {}), Seed(None, ("x",), "y", 9, {}),
+                                     Seed(None, ("x",), "z", 1, {})),
+                     selection={(None, "y"): (10, 9), (None, "z"): (4, 4)})
+    base = "agenticcache:loop=textbook,updates=false,replacement=false,ranking=count"
+
+    def hits(extra: str) -> tuple[int, int]:
+        t = replay(ep, strategy=base + extra, delay="recorded", prefill=warm).totals
+        return t["right_hits"], t["wrong_hits"]
+
+    assert hits("") == (2, 1)               # y runs wrong, then z (y is not tried twice)
+    assert hits(",fast_types=z") == (2, 0)
+    assert hits(",fast_types=w|z") == (2, 0)
+    assert hits(",fast_types=w") == (2, 1)
+    assert hits(",fast=rate1") == (2, 0)
+    assert hits(",fast=rate1,importance=frozen") == (2, 0)
+    with pytest.raises(ConfigError, match="fast_types names 'v', not plan types of episode 'f'"):
+        replay(ep, strategy=base + ",fast_types=v", delay="recorded", prefill=warm)
+
+
 def test_a_correction_lowers_the_wrong_entry_only_where_the_loop_does(tmp_path: Path) -> None:
     # the seeded x -> z (count 1) runs wrong at step 10; the answer y corrects it at step 13.
     # lower=drop (textbook, coela): x -> z falls to 0 and is dropped, the cache ends with

@@ -28,6 +28,7 @@ from cachesim.policies import (
     warm_start_from_episodes,
     warm_start_from_prefill,
 )
+from cachesim.policies.base import RELAX_FAST_RATE1, RELAX_FROZEN
 from cachesim.prefill import Prefill
 from cachesim.replay import replay
 from cachesim.strategies import STRATEGIES
@@ -57,8 +58,8 @@ class Cache:
         self.dr = Draws(U, Z, np.zeros(N_STREAMS + 1, dtype=np.int64), np.zeros(1, dtype=np.int64))
         self.unknown_seeds = self.pd.unknown_seeds
 
-    def predict(self, a, ctx, row, exclude=0, relax=0):
-        return int(self.h.predict(self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude, relax))
+    def predict(self, a, ctx, row, exclude=0, relax=0, fast=0):
+        return int(self.h.predict(self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude, relax, fast))
 
     def confirm(self, a, ctx, row, t):
         self.h.confirm(self.ps, self.pd, self.ki, self.kf, a, ctx, row, t)
@@ -116,6 +117,35 @@ def test_scoring_c_times_importance(data: EpisodeData) -> None:
     p = cache(data, seeds, sel, candidates="cache")
     p.predict(0, X, 0)
     assert p.ncand[0] == [0, 11, 11]                       # the scored entries' types only
+
+
+def test_frozen_importance_is_the_warm_starts_rate(data: EpisodeData) -> None:
+    """``RELAX_FROZEN`` (COMBO): importance is the warm start's selection rate, never updated, a
+    type it never counted at 0.5; the lookup counts nothing."""
+    seeds = [Seed(None, ("x",), "y", 6, {}), Seed(None, ("x",), "z", 4, {})]
+    sel = {(None, "y"): (10, 5)}                          # I(y) = 0.5; z never counted
+    assert cache(data, seeds, sel).predict(0, X, 0) == Z                 # live: 6*0.5 < 4*1.0
+    p = cache(data, seeds, sel)
+    assert p.predict(0, X, 0, relax=RELAX_FROZEN) == Y    # frozen: 6*0.5 > 4*0.5
+    assert p.ncand[0] == [0, 10, 0] and p.nconf[0] == [0, 5, 0]
+    p.confirm(0, X, 0, Z)                                # C(z) = 5, N_conf(z) = 1
+    assert p.predict(0, X, 0, relax=RELAX_FROZEN) == Y    # frozen: 5 * 0.5 < 3.0
+    assert p.predict(0, X, 0) == Z                        # live: z's N_cand is 0, so 5 > 3.0
+    assert cache(data, seeds, sel, scoring="I").predict(0, X, 0, relax=RELAX_FROZEN) == Y   # 0.5 = 0.5, 6 > 4
+
+
+def test_fast_candidates_come_before_any_other(data: EpisodeData) -> None:
+    """A candidate of a type in ``fast``, or of importance 1.0 with ``RELAX_FAST_RATE1``, is
+    taken before the best-scored one; it must still be a candidate."""
+    seeds = [Seed(None, ("x",), "y", 9, {}), Seed(None, ("x",), "z", 1, {})]
+    sel = {(None, "y"): (10, 9), (None, "z"): (4, 4)}     # I(y) = 0.9, I(z) = 1.0
+    assert cache(data, seeds, sel).predict(0, X, 0) == Y
+    assert cache(data, seeds, sel).predict(0, X, 0, relax=RELAX_FAST_RATE1) == Z
+    assert cache(data, seeds, sel).predict(0, X, 0, relax=RELAX_FAST_RATE1 | RELAX_FROZEN) == Z
+    assert cache(data, seeds, sel).predict(0, X, 0, fast=1 << Z) == Z
+    assert cache(data, seeds, sel).predict(0, X, 0, fast=1 << X) == Y       # x is no candidate after x
+    assert cache(data, seeds, sel).predict(0, X, 0, exclude=1 << Z, fast=1 << Z) == Y
+    assert cache(data, seeds, sel, min_share=0.5).predict(0, X, 0, fast=1 << Z) == Z   # a fast track has no share
 
 
 def test_learned_ranges_filter_after_min_obs_observations(data: EpisodeData) -> None:
@@ -304,7 +334,7 @@ def executed(ps, pd, ki, a, t):
     ps.prev[a] = t
 
 
-def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
+def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax, fast):
     best = -1
     for t in range(pd.n_types):
         c = ps.counts[a, ctx, t]

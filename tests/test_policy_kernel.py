@@ -84,8 +84,8 @@ class Hooks:
     def executed(self, a: int, t: int) -> None:
         self.h["executed"](self.ps, self.pd, self.ki, a, t)
 
-    def predict(self, a: int, ctx: int, row: int, exclude: int = 0, relax: int = 0) -> int:
-        return int(self.h["predict"](self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude, relax))
+    def predict(self, a: int, ctx: int, row: int, exclude: int = 0, relax: int = 0, fast: int = 0) -> int:
+        return int(self.h["predict"](self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude, relax, fast))
 
     def confirm(self, a: int, ctx: int, row: int, t: int) -> None:
         self.h["confirm"](self.ps, self.pd, self.ki, self.kf, a, ctx, row, t)
@@ -166,8 +166,10 @@ def scenarios(draw):
         a = draw(st.integers(0, n_agents - 1))
         ctx = None if draw(st.integers(0, 3)) else draw(st.integers(0, mod - 1))
         ex = draw(st.integers(0, (1 << n_types) - 1)) if draw(st.integers(0, 2)) == 0 else 0
+        flags = draw(st.sampled_from([0, 0, 0, 8, 16, 24]))      # RELAX_FROZEN, RELAX_FAST_RATE1
+        fast = draw(st.integers(0, (1 << n_types) - 1)) if draw(st.integers(0, 3)) == 0 else 0
         ops.append((kind, a, ctx, draw(st.integers(0, n_rows - 1)), draw(st.integers(0, n_types - 1)),
-                    draw(st.integers(-1, n_types - 1)), ex))
+                    draw(st.integers(-1, n_types - 1)), ex, flags, fast))
     return data, warm, cfg, ops, draw(st.integers(0, 2**32 - 1))
 
 
@@ -203,16 +205,16 @@ def run_scenario(data, warm, cfg, ops, useed) -> list[int]:
             assert hooks.error() == 0 and int(dr.need[0]) == 0
 
         check()
-        for kind, a, ctx, row, t, wrong, ex in ops:
+        for kind, a, ctx, row, t, wrong, ex, flags, fast in ops:
             if ctx is None:
                 ctx = oracle.context(a)
             if kind == "executed":
                 hooks.executed(a, t)
                 oracle.executed(a, t)
             elif kind in LOOKUPS:
-                relax = LOOKUPS[kind]
-                got = hooks.predict(a, ctx, row, ex, relax)
-                assert got == oracle.predict(a, ctx, row, ex, relax)
+                relax = LOOKUPS[kind] | flags
+                got = hooks.predict(a, ctx, row, ex, relax, fast)
+                assert got == oracle.predict(a, ctx, row, ex, relax, fast)
                 out.append(got)
             else:
                 args = (a, ctx, row, t, wrong) if kind == "correct" else (a, ctx, row, t)
@@ -361,7 +363,7 @@ def test_a_recorded_trace_and_its_training_warm_start(tmp_path: Path) -> None:
         warm = warm_start_from_episodes(train, order)
         for cfg, size in ((AgenticCacheConfig(order=order), 4 + 1),
                           (AgenticCacheConfig(order=order, capacity=4, shared=True, min_obs=1, fields=("held", "step")), 4 + 1 + 4)):
-            ops = [(kind, data.agent_of[r], None, r, data.ptype[r], -1, 0)
+            ops = [(kind, data.agent_of[r], None, r, data.ptype[r], -1, 0, 0, 0)
                    for r in range(data.n_rows) for kind in ("predict", "insert", "executed")]
             preds = run_scenario(data, warm, cfg, ops, 0)
             assert any(p >= 0 for p in preds)
@@ -391,7 +393,8 @@ def fixed_scenarios() -> list[tuple]:
         for _ in range(60):
             kind = ["executed", "predict", "predict", "confirm", "correct", "insert"][int(rng.integers(6))]
             ops.append((kind, int(rng.integers(2)), None, int(rng.integers(10)), int(rng.integers(3)),
-                        int(rng.integers(-1, 3)), int(rng.integers(8)) * int(rng.random() < 0.3)))
+                        int(rng.integers(-1, 3)), int(rng.integers(8)) * int(rng.random() < 0.3),
+                        [0, 8, 16, 24][int(rng.integers(4))], int(rng.integers(8)) * int(rng.random() < 0.3)))
         out.append((data, warm, cfg, ops, seed))
     return out
 
@@ -414,9 +417,9 @@ def test_the_oracle_policy_predicts_the_reference_plan() -> None:
     ps = oracle_kernel.alloc(pd, ki, kf, 2, 0)
     dr = draws([0.5])
     ctx = oracle_kernel.context(ps, 1)
-    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 1, ctx, 0, 0, 0) == 2
-    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 1, ctx, 0, 0b100, 0) == -1
-    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 0, ctx, 1, 0b110, 0) == 0
+    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 1, ctx, 0, 0, 0, 0) == 2
+    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 1, ctx, 0, 0b100, 0, 0) == -1
+    assert oracle_kernel.predict(ps, pd, ki, kf, dr, 0, ctx, 1, 0b110, 0, 0) == 0
     oracle_kernel.executed(ps, pd, ki, 0, 1)
     oracle_kernel.confirm(ps, pd, ki, kf, 0, ctx, 0, 2)
     oracle_kernel.correct(ps, pd, ki, kf, 0, ctx, 0, 2, -1)

@@ -38,7 +38,7 @@ def executed(ps, pd, ki, a, t):
     pass
 
 
-def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
+def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax, fast):
     return -1
 
 

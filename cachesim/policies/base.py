@@ -10,9 +10,10 @@ A policy (a plan cache) is a frozen config dataclass registered in :data:`POLICI
 ``alloc(pd, ki, kf, n_agents, hint)``  fresh caches of one job (the warm start loaded)
 ``context(ps, agent)``           the agent's n-gram context (an int the policy defines)
 ``executed(ps, pd, ki, agent, t)``    the agent started a plan of type ``t``
-``predict(ps, pd, ki, kf, dr, agent, ctx, row, exclude, relax)``  a plan type id, or
+``predict(ps, pd, ki, kf, dr, agent, ctx, row, exclude, relax, fast)``  a plan type id, or
                                  :data:`MISS`; types in the bit mask ``exclude`` are not
-                                 candidates; ``relax``: how to look up (:data:`RELAX_REPEAT`...)
+                                 candidates, those in the bit mask ``fast`` are taken before
+                                 any other; ``relax``: how to look up (:data:`RELAX_REPEAT`...)
 ``confirm(..., agent, ctx, row, t)``, ``correct(..., agent, ctx, row, answer, wrong)``,
 ``insert(..., agent, ctx, row, t)``   learning from LLM answers
 ``size(ps, agent)``, ``error(ps)``    entries held; 1 when the job needs a larger ``hint``
@@ -28,13 +29,16 @@ from cachesim.registry import Registry
 MISS = -1
 """What ``predict`` returns when the cache has no candidate."""
 
-RELAX_REPEAT, RELAX_NO_RANGES, RELAX_BY_COUNT = 1, 2, 4
+RELAX_REPEAT, RELAX_NO_RANGES, RELAX_BY_COUNT, RELAX_FROZEN, RELAX_FAST_RATE1 = 1, 2, 4, 8, 16
 """``predict``'s ``relax``, chosen by the strategy's loop model: 0, the policy's own lookup;
 :data:`RELAX_REPEAT`, a second lookup after a miss that ignores the state filters and counts no
 statistics (it repeats the first); :data:`RELAX_NO_RANGES`, a lookup that ignores the state
-filters and counts statistics as the first does (a cache without range filters); plus the flag
-:data:`RELAX_BY_COUNT`: rank the candidates by count alone. A policy without filters or ranking
-may ignore it."""
+filters and counts statistics as the first does (a cache without range filters); plus the flags
+:data:`RELAX_BY_COUNT`: rank the candidates by count alone; :data:`RELAX_FROZEN`: importance is
+the warm start's selection rate, never updated (a type the warm start never saw: 0.5), and the
+lookup counts no candidacy; :data:`RELAX_FAST_RATE1`: a candidate whose importance is 1.0 is
+taken before any other (as a type of ``fast``). A policy without filters or ranking may ignore
+them."""
 
 POLICIES: Registry[type] = Registry("policy")
 """Policy name -> its config dataclass."""

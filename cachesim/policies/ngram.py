@@ -64,7 +64,7 @@ from cachesim.draws import S_POLICY, uniform
 from cachesim.episode_data import EpisodeData
 from cachesim.errors import ConfigError
 from cachesim.policies.agenticcache import CANDIDATES, EVICTIONS, SCORINGS, AgenticCacheConfig
-from cachesim.policies.base import RELAX_BY_COUNT
+from cachesim.policies.base import RELAX_BY_COUNT, RELAX_FAST_RATE1, RELAX_FROZEN
 from cachesim.prefill import STEP_FIELD
 from cachesim.warmstart import WarmStart
 
@@ -377,13 +377,16 @@ def error(ps):
 
 
 @njit(_nrt=False)
-def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
+def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax, fast):
     """The best admitted, executable entry of ``ctx`` for decision ``row`` (types in the bit
     mask ``exclude`` are not candidates): its plan type, or -1 (a miss). ``relax``
     (:data:`cachesim.policies.base.RELAX_REPEAT`...): 0, ranges filter; 1, a second lookup after
     a miss, in which ranges admit every state (it repeats the lookup before it, so it counts no
     candidacy); 2, a lookup in which ranges admit every state (a cache without range filters);
-    with the flag 4, candidates rank by count alone (``scoring="C"``)."""
+    with the flag 4, candidates rank by count alone (``scoring="C"``); with 8, importance is the
+    warm start's selection rate (``N_conf / N_cand`` of the seeds; 0.5 for a type they never
+    counted) and nothing is counted; with 16, a candidate of importance 1.0 ranks before the
+    others, as does any candidate whose type is in the bit mask ``fast``."""
     ei = ps.ei
     lo = ps.lo
     hi = ps.hi
@@ -391,11 +394,15 @@ def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
     ncand = ps.ncand
     M = pd.M
     mode = MODE_C if relax & RELAX_BY_COUNT else ki[KI_MODE]
+    frozen = relax & RELAX_FROZEN
+    rate1 = relax & RELAX_FAST_RATE1
     relax &= RELAX_BY_COUNT - 1
+    count_cand = relax != 1 and not frozen
     min_obs = ki[KI_MIN_OBS]
     by_available = ki[KI_BY_AVAILABLE]
     min_share = kf[KF_MIN_SHARE]
     c = ps.cache_of[a]
+    g = pd.cache_role[c]
     best = -1
     e = ps.head[c, ctx]
     if e != -1:
@@ -403,6 +410,7 @@ def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
         am = pd.avail[row] & ~exclude
         bs = -math.inf
         bc = 0
+        bf = False
         ties = 0
         total = 0
         while e != -1:
@@ -416,32 +424,47 @@ def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
                             ok = False
                             break
                 if ok:
-                    k = ncand[c, t]
                     cnt = ei[e, E_COUNT]
+                    if frozen:
+                        k = pd.ncand0[g, t]
+                        nc = pd.nconf0[g, t]
+                        rate = nc / k if k else 0.5
+                    else:
+                        k = ncand[c, t]
+                        nc = nconf[c, t]
+                        rate = nc / k if k else 1.0
                     if mode == MODE_CI:
-                        sc = cnt * (nconf[c, t] / k) if k else float(cnt)
+                        sc = cnt * rate if (k or frozen) else float(cnt)
                     elif mode == MODE_C:
                         sc = float(cnt)
                     elif mode == MODE_I:
-                        sc = nconf[c, t] / k if k else 1.0
+                        sc = rate
                     else:
-                        sc = float(score_fn(cnt, nconf[c, t], k))
-                    if not by_available and relax != 1:
+                        sc = float(score_fn(cnt, nc, k))
+                    if not by_available and count_cand:
                         ncand[c, t] = k + 1
                     total += cnt
-                    if sc > bs or (sc == bs and cnt > bc):
+                    f = ((fast >> t) & 1) == 1 or (rate1 != 0 and k > 0 and nc >= k)
+                    if f and not bf:
                         best = e
                         bs = sc
                         bc = cnt
+                        bf = True
                         ties = 1
-                    elif sc == bs and cnt == bc:
-                        ties += 1
-                        if uniform(dr, S_POLICY) * ties < 1.0:
+                    elif f == bf:
+                        if sc > bs or (sc == bs and cnt > bc):
                             best = e
+                            bs = sc
+                            bc = cnt
+                            ties = 1
+                        elif sc == bs and cnt == bc:
+                            ties += 1
+                            if uniform(dr, S_POLICY) * ties < 1.0:
+                                best = e
             e = ei[e, E_LINK]
-        if best != -1 and min_share != 0.0 and ei[best, E_COUNT] < min_share * total:
+        if best != -1 and not bf and min_share != 0.0 and ei[best, E_COUNT] < min_share * total:
             best = -1
-    if by_available and relax != 1:
+    if by_available and count_cand:
         for j in range(pd.cand_off[row], pd.cand_off[row + 1]):
             ncand[c, pd.cand_types[j]] += 1
     if best == -1:

@@ -58,7 +58,7 @@ def executed(ps, pd, ki, a, t):
 
 
 @njit(_nrt=False)
-def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax):
+def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax, fast):
     """The reference plan type of ``row``, or -1 when it is excluded."""
     t = pd.ptype[row]
     if (exclude >> t) & 1:

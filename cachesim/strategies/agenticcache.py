@@ -3,7 +3,7 @@
 How the agent's loop runs around the cache is the **loop model** (``loop``; default: the one
 the trace names, ``docs/model.md``, Loop models): ``textbook`` is the paper's text, ``coela``,
 ``combo`` and ``coherent`` the artifact's TDW-MAT, TDW-COOK/GAME and BEHAVIOR-1K agents
-(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for eleven knobs, each of
+(``shared/artifact/MECHANICS.md``). A loop model is a row of defaults for thirteen knobs, each of
 which may be set on its own:
 
 * ``fallback``: after a lookup finds nothing, ``unfiltered`` looks again ignoring the state
@@ -50,13 +50,25 @@ which may be set on its own:
 * ``lower``: whether a correction lowers the entry of the plan that was running at the query:
   ``drop`` (``C - 1``, dropped at 0; the paper's text and CoELA, which floors it at 1 instead)
   or ``never`` (COMBO and COHERENT only ever add counts, ``MECHANICS.md`` 2.5, 3.5).
+* ``importance``: ``live``, the policy's importance as its counts stand (the paper: ``N_conf /
+  N_cand`` counted as the episode goes); ``frozen``, the warm start's selection rate, never
+  updated, a type it never counted at 0.5 (COMBO: "existing rates are never changed").
+* ``fast``: ``rate1``, a candidate whose importance is 1.0 is taken before any other (COMBO's
+  and COHERENT's fast track of rate-1.0 types); ``none``, candidates rank by score alone.
 
 ``first``: a plan type the cache runs before any lookup whenever it is executable at the pending
 decision and has not already run wrong for it (CoELA's "put first": ``put into container``,
-the default under the ``coela`` loop; COMBO's fast track: ``place_on_plate`` or
-``place_in_puzzle_A``, whichever the trace has, under ``combo``; ``""``: none, the other loops'
-default; ``"loop"``: by the loop model). A trace without that plan type is unaffected by the loop's default; a type
+the default under the ``coela`` loop; ``""``: none, the other loops' default; ``"loop"``: by
+the loop model). A trace without that plan type is unaffected by the loop's default; a type
 named explicitly must be one of the trace's.
+
+``fast_types``: plan types taken before any other candidate whenever the lookup finds them
+(executable, and listed for the agent's context): ``"a|b"``, ``""`` none, ``"loop"`` (default) by
+the loop model: under ``combo`` COMBO's fast tracks, place-on-plate and place-in-puzzle
+candidates and on TDW-COOK a "my next" pick (``place_on_plate``, ``place_in_puzzle_A``,
+``pick_from_private_region_my_next``, ``pick_from_cutting_board_my_next_ready`` and
+``_to_cut``, those the trace has). Unlike ``first``, a fast type the cache does not list for
+the context is not run.
 
 Decision: a kept answer (``apply="next"``) runs first, if still executable. Otherwise the policy
 predicts from the agent's context and the pending decision's state. A prediction is a hit and
@@ -145,7 +157,13 @@ from cachesim.engine.loop import (
 )
 from cachesim.episode_data import EP_BUDGET, EP_LOOP, EP_MEDIAN_DUR, R
 from cachesim.errors import ConfigError
-from cachesim.policies.base import RELAX_BY_COUNT, RELAX_NO_RANGES, RELAX_REPEAT
+from cachesim.policies.base import (
+    RELAX_BY_COUNT,
+    RELAX_FAST_RATE1,
+    RELAX_FROZEN,
+    RELAX_NO_RANGES,
+    RELAX_REPEAT,
+)
 from cachesim.strategies.base import STRATEGIES, check_loop_knobs, pack_loop_knobs
 from cachesim.trace.schema import LOOP_MODELS
 
@@ -167,6 +185,8 @@ ALL_WAITS = ("first", "every")
 LOWERS = ("drop", "never")
 RANGES = ("filter", "ignore")
 RANKINGS = ("policy", "count")
+IMPORTANCES = ("live", "frozen")
+FASTS = ("none", "rate1")
 MISS_BLOCK, MISS_RANDOM, MISS_WAIT = range(3)
 UPD_PERIODIC, UPD_BACK_TO_BACK = range(2)
 STALE_DROP, STALE_RUN = range(2)
@@ -177,27 +197,30 @@ ALLWAIT_FIRST, ALLWAIT_EVERY = range(2)
 LOWER_DROP, LOWER_NEVER = range(2)
 RANGES_FILTER, RANGES_IGNORE = range(2)
 RANK_POLICY, RANK_COUNT = range(2)
+IMP_LIVE, IMP_FROZEN = range(2)
+FAST_NONE, FAST_RATE1 = range(2)
 LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery", "oracle", "all_wait", "lower", "ranges",
-              "ranking")
+              "ranking", "importance", "fast")
 LOOP_DEFAULTS: dict[str, tuple[str, ...]] = {
     "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan", "none", "first", "drop", "filter",
-                 "policy"),
+                 "policy", "live", "none"),
     "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan", "none", "first", "drop",
-              "filter", "count"),
+              "filter", "count", "live", "none"),
     "combo": ("none", "wait", "back_to_back", "run", "next", "alternate", "none", "every", "never", "ignore",
-              "policy"),
+              "policy", "frozen", "rate1"),
     "coherent": ("unfiltered", "wait", "back_to_back", "run", "next", "always", "chains", "first", "never",
-                 "filter", "policy"),
+                 "filter", "policy", "live", "rate1"),
 }
 """Each loop model's values of :data:`LOOP_KNOBS` (``docs/model.md``, Loop models)."""
-_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES, ORACLES, ALL_WAITS, LOWERS, RANGES, RANKINGS)
+_CHOICES = (FALLBACKS, MISSES, UPDATERS, STALES, APPLIES, REQUERIES, ORACLES, ALL_WAITS, LOWERS, RANGES, RANKINGS,
+            IMPORTANCES, FASTS)
 N_M = len(LOOP_KNOBS)
 (K_UPDATES, K_REPLACEMENT, K_PERIOD, K_CONFIRM_SUPP, K_CORRECT_SUPP, K_REUSE, K_EXECUTED_CTX,
  K_EXCLUDE, K_MODES) = range(9)
 """``ski[K_MODES + i]``: the value of ``LOOP_KNOBS[i]`` (-1: the episode's loop model's), then
 ``ski[K_MODES + N_M + N_M * m + i]``: loop model ``m``'s."""
 (M_FALLBACK, M_MISS, M_UPDATER, M_STALE, M_APPLY, M_REQUERY, M_ORACLE, M_ALL_WAIT, M_LOWER, M_RANGES,
- M_RANKING) = range(11)
+ M_RANKING, M_IMPORTANCE, M_FAST) = range(13)
 K_CHAIN_MAX = K_MODES + N_M * (1 + len(LOOP_MODELS))
 F_PERIOD_FACTOR = 0
 ORACLE_Q = 3
@@ -208,12 +231,17 @@ UNBOUNDED = 1 << 40
 
 CacheData = namedtuple("CacheData", ["next_oracle", "first"])
 """``next_oracle[row]``: the agent's first decision at or after ``row`` with an oracle call (its
-``row_end`` if none); ``first[0]``: the plan type id of the ``first`` knob, or -1."""
-FIRST_BY_LOOP: dict[str, tuple[str, ...]] = {"coela": ("put into container",),
-                                              "combo": ("place_on_plate", "place_in_puzzle_A")}
+``row_end`` if none); ``first[0]``: the plan type id of the ``first`` knob, or -1; ``first[1]``:
+the bit mask of the ``fast_types`` knob's plan types."""
+FIRST_BY_LOOP: dict[str, tuple[str, ...]] = {"coela": ("put into container",)}
 """The ``first`` plan types of each loop model that has some, the first of them the trace has: CoELA's
-"put first" (``MECHANICS.md`` 1.5, ``access()``), COMBO's fast track of place-on-plate and
-place-in-puzzle candidates (2.5)."""
+"put first" (``MECHANICS.md`` 1.5, ``access()``)."""
+FAST_TYPES_BY_LOOP: dict[str, tuple[str, ...]] = {
+    "combo": ("place_on_plate", "place_in_puzzle_A", "pick_from_private_region_my_next",
+              "pick_from_cutting_board_my_next_ready", "pick_from_cutting_board_my_next_to_cut")}
+"""The ``fast_types`` of each loop model that has some (those the trace has): COMBO's fast
+tracks of place-on-plate and place-in-puzzle candidates, and on TDW-COOK of a "my next" pick
+(``MECHANICS.md`` 2.5)."""
 CacheState = namedtuple("CacheState", ["s", "m", "o"])
 """Per agent ``s[a, ...]``: the columns below; ``m[M_*]``: the job's resolved loop knobs; ``o``:
 the oracle's state."""
@@ -253,8 +281,11 @@ class AgenticCacheStrategyConfig:
     lower: str = "loop"
     ranges: str = "loop"
     ranking: str = "loop"
+    importance: str = "loop"
+    fast: str = "loop"
     chain_max: int = 5
     first: str = "loop"
+    fast_types: str = "loop"
 
     def __post_init__(self) -> None:
         if self.context not in CONTEXTS:
@@ -276,6 +307,17 @@ def prepare(data, cfg):
         raise ConfigError(f"agenticcache strategy: first={name!r} is not a plan type of episode "
                           f"{data.info.episode_id!r} ({', '.join(data.info.plan_types)})")
     first = data.info.plan_types.index(name) if name in data.info.plan_types else -1
+    if cfg.fast_types == "loop":
+        fast_names = [n for n in FAST_TYPES_BY_LOOP.get(loop, ()) if n in data.info.plan_types]
+    else:
+        fast_names = [n for n in cfg.fast_types.split("|") if n]
+        unknown = [n for n in fast_names if n not in data.info.plan_types]
+        if unknown:
+            raise ConfigError(f"agenticcache strategy: fast_types names {', '.join(map(repr, unknown))}, not plan "
+                              f"types of episode {data.info.episode_id!r} ({', '.join(data.info.plan_types)})")
+    fast = 0
+    for n in fast_names:
+        fast |= 1 << data.info.plan_types.index(n)
     nxt = np.zeros(data.n_rows, dtype=np.int64)
     for lo, hi in zip(data.agent_lo, data.agent_hi, strict=True):
         k = hi
@@ -283,7 +325,7 @@ def prepare(data, cfg):
             if data.oracle and data.oracle[r][0]:
                 k = r
             nxt[r] = k
-    return CacheData(nxt, np.array([first], dtype=np.int64))
+    return CacheData(nxt, np.array([first, fast], dtype=np.int64))
 
 
 def canonical(cfg: AgenticCacheStrategyConfig) -> AgenticCacheStrategyConfig:
@@ -495,10 +537,15 @@ def on_decision(j, a):
         _back_to_back(j, a)
         return
     rank = RELAX_BY_COUNT if ss.m[M_RANKING] == RANK_COUNT else 0
+    if ss.m[M_IMPORTANCE] == IMP_FROZEN:
+        rank |= RELAX_FROZEN
+    if ss.m[M_FAST] == FAST_RATE1:
+        rank |= RELAX_FAST_RATE1
     relax = RELAX_NO_RANGES if ss.m[M_RANGES] == RANGES_IGNORE else 0
-    t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, relax | rank)
+    fast = j.sd.first[1]
+    t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, relax | rank, fast)
     if t == -1 and ss.m[M_FALLBACK] and relax == 0:
-        t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, RELAX_REPEAT | rank)
+        t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, RELAX_REPEAT | rank, fast)
     if t != -1:
         log_decision(j, a, K_RIGHT if serves(j, a, t) >= 0 else K_WRONG, t)
         _run(j, a, ctx, t)
