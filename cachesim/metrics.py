@@ -66,7 +66,7 @@ def _check_counters(c: np.ndarray, ep_of: np.ndarray, results: Sequence[JobResul
     """Every counter is a count, a number of tokens or of microseconds, so a negative one means
     64-bit arithmetic wrapped (inputs beyond the format's bounds or a delay model's): refuse it
     rather than report a wrong number."""
-    if c.size and (c < 0).any():
+    if c.size and c.min() < 0:
         row, col = map(int, np.argwhere(c < 0)[0])
         episode = results[int(ep_of[row])].data.info.episode_id
         raise ConfigError(f"episode {episode!r}: the replay's {C(col).name.lower()} counter overflowed "
@@ -107,7 +107,7 @@ class Metrics:
         n_ag = [st[0] for st in statics]
         if n:
             c = np.concatenate([r.c for r in rs]) if n > 1 else rs[0].c
-            s_all = np.stack([r.s for r in rs])
+            s_all = (np.concatenate([r.s for r in rs]) if n > 1 else rs[0].s).reshape(n, -1)
         else:
             c = np.zeros((0, len(C)), dtype=np.int64)
             s_all = np.zeros((0, len(S)), dtype=np.int64)
@@ -138,6 +138,7 @@ class Metrics:
         self._n_ag = n_ag
         self._statics = statics
         self.totals = _aggregate(self._core(n_ag), n, self._sums)
+        self._core_cols: dict[str, Any] | None = None
 
     @property
     def _ref_dec(self) -> np.ndarray:
@@ -185,17 +186,31 @@ class Metrics:
                 complete = cr >= ref and (ref > 0 or rows - done == 0)
                 success.append(1.0 if (reaches and complete) else 0.0)
         self._parts = (sc, fp, floats, end_us, end_step)
-        core = {
-            "success": np.array(success, dtype=np.float64),
-            "latency_s": end_us / US,
-            "reference_success": np.array([st[6] for st in self._statics], dtype=np.float64),
-            "cost_usd": floats[:, 0],
-            "wait_s": floats[:, 1],
-            "misses": sc[:, _K.MISS],
-            "fallback_latency_s": _div(floats[:, 2], sc[:, _K.MISS]),
+        self._success = success
+        misses = sc[:, _K.MISS]
+        return {
+            "success": success,
+            "latency_s": (end_us / US).tolist(),
+            "reference_success": [st[6] for st in self._statics],
+            "cost_usd": floats[:, 0].tolist(),
+            "wait_s": floats[:, 1].tolist(),
+            "fallback_wait_s": (_div(floats[:, 2], misses) * misses).tolist(),
         }
-        self._core_cols = core
-        return core
+
+    def _episode_core(self) -> dict[str, Any]:
+        """The episode columns the totals are computed from, as arrays (built when first read)."""
+        if self._core_cols is None:
+            sc, _, floats, end_us, _ = self._parts
+            self._core_cols = {
+                "success": np.array(self._success, dtype=np.float64),
+                "latency_s": end_us / US,
+                "reference_success": np.array([st[6] for st in self._statics], dtype=np.float64),
+                "cost_usd": floats[:, 0],
+                "wait_s": floats[:, 1],
+                "misses": sc[:, _K.MISS],
+                "fallback_latency_s": _div(floats[:, 2], sc[:, _K.MISS]),
+            }
+        return self._core_cols
 
     @cached_property
     def agent(self) -> dict[str, Any]:
@@ -239,7 +254,7 @@ class Metrics:
         n = len(self.results)
         n_ag = self._n_ag
         sc, fp, floats, end_us, end_step = self._parts
-        core = self._core_cols
+        core = self._episode_core()
         col = {
             "decisions": sc[:, C.DECISIONS],
             "hits": sc[:, C.RIGHT] + sc[:, C.WRONG],
@@ -379,7 +394,8 @@ def _aggregate(e: dict[str, Any], n: int, sums: dict[str, int] | None = None) ->
         return int(np.sum(e[k]))
 
     def ftot(k: str) -> float:
-        return math.fsum(np.asarray(e[k], dtype=np.float64).tolist())
+        v = e[k]
+        return math.fsum(v if isinstance(v, list) else np.asarray(v, dtype=np.float64).tolist())
 
     dec = tot("decisions")
     hits = tot("hits")
@@ -402,8 +418,8 @@ def _aggregate(e: dict[str, Any], n: int, sums: dict[str, int] | None = None) ->
         "latency_s_per_episode": latency / n,
         "steps": tot("steps"),
         "wasted_steps": tot("wasted_steps"),
-        "fallback_latency_s": math.fsum((np.asarray(e["fallback_latency_s"]) * np.asarray(e["misses"])).tolist()) / misses
-        if misses else 0.0,
+        "fallback_latency_s": (ftot("fallback_wait_s") if "fallback_wait_s" in e else math.fsum(
+            (np.asarray(e["fallback_latency_s"]) * np.asarray(e["misses"])).tolist())) / misses if misses else 0.0,
         "wait_s": ftot("wait_s"),
         "reference_success_rate": ftot("reference_success") / n,
         "cache_entries_per_episode": tot("cache_entries") / n,
