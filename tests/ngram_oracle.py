@@ -252,7 +252,7 @@ class ReadableNgramCache:
             ctx, e = min(everything, key=key)
             self._remove(c, ctx, e)
 
-    def _learn(self, c: int, ctx: int, row: int, t: int) -> None:
+    def _learn(self, c: int, ctx: int, row: int, t: int, add: int = 1) -> None:
         self.tick += 1
         e = self._find(c, ctx, t)
         v = self.state[row]
@@ -262,10 +262,10 @@ class ReadableNgramCache:
             lo = [-BIG if clk else x for x, clk in zip(v, self.clock, strict=True)]
             hi = [BIG if clk else x for x, clk in zip(v, self.clock, strict=True)]
             group = self.caches[c].setdefault(ctx, [])
-            group.append(Entry(t, 1, lo, hi, False, last=self.tick))
+            group.append(Entry(t, add, lo, hi, False, last=self.tick))
             group.sort(key=lambda e: e.next)
             return
-        e.count += 1
+        e.count += add
         e.last = self.tick
         e.obs += 1
         for i, x in enumerate(v):
@@ -279,32 +279,35 @@ class ReadableNgramCache:
             elif x > e.hi[i]:
                 e.hi[i] = x
 
-    def confirm(self, agent: int, ctx: int, row: int, t: int) -> None:
+    def confirm(self, agent: int, ctx: int, row: int, t: int, add: int = 1) -> None:
         c = self.cache_of[agent]
         self.nconf[c][t] += 1
         e = self._find(c, ctx, t)
         if e is None:
-            self._learn(c, ctx, row, t)
+            self._learn(c, ctx, row, t, add)
             return
         self.tick += 1
-        e.count += 1
+        e.count += add
         e.last = self.tick
 
-    def correct(self, agent: int, ctx: int, row: int, answer: int, wrong: int) -> None:
+    def correct(self, agent: int, ctx: int, row: int, answer: int, wrong: int, add: int = 1, floor: int = 0) -> None:
         c = self.cache_of[agent]
         self.nconf[c][answer] += 1
-        self._learn(c, ctx, row, answer)
+        self._learn(c, ctx, row, answer, add)
         if wrong >= 0 and wrong != answer:
             e = self._find(c, ctx, wrong)
             if e is not None:
-                e.count -= 1
-                if e.count <= 0:
-                    self._remove(c, ctx, e)
+                if floor <= 0:
+                    e.count -= 1
+                    if e.count <= 0:
+                        self._remove(c, ctx, e)
+                elif e.count > floor:
+                    e.count -= 1
 
-    def insert(self, agent: int, ctx: int, row: int, t: int) -> None:
+    def insert(self, agent: int, ctx: int, row: int, t: int, add: int = 1) -> None:
         c = self.cache_of[agent]
         self.nconf[c][t] += 1
-        self._learn(c, ctx, row, t)
+        self._learn(c, ctx, row, t, add)
 
     def size_of(self, c: int) -> int:
         return sum(len(g) for g in self.caches[c].values())

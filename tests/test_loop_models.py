@@ -257,10 +257,32 @@ def test_fast_types_and_rate_one_candidates_are_taken_before_the_best_scored(tmp
         replay(ep, strategy=base + ",fast_types=v", delay="recorded", prefill=warm)
 
 
+def test_raise_types_add_two_to_their_transitions(tmp_path: Path) -> None:
+    # warm start None -> x (5), x -> z (1); the reference runs x, y, x, y. After x the cache runs z,
+    # wrong; the blocking miss that follows learns x -> y. Counted 1 it ties with x -> z at the
+    # second x (a draw decides); counted 2 (raise_types=y: CoELA's +2 for grasp and transport, the
+    # coela loop's default on TDW-MAT's type names) it wins, and z never runs wrong again
+    from cachesim.policies import Seed, WarmStart
+
+    plans = [_plan("x", 5, 1.0), _plan("y", 5, 1.0), _plan("x", 5, 1.0), _plan("y", 5, 1.0)]
+    ep = write_episode(tmp_path / "r.mcap", {"a": plans})
+    warm = WarmStart(order=2, seeds=(Seed(None, (None,), "x", 5, {}), Seed(None, ("x",), "z", 1, {})))
+    base = "agenticcache:loop=textbook,replacement=false,ranking=count,query_period=1000"
+
+    def wrong(extra: str, seed: int) -> int:
+        return replay(ep, strategy=base + extra, delay="recorded", prefill=warm, seed=seed).totals["wrong_hits"]
+
+    assert all(wrong(",raise_types=y", s) == 1 for s in range(6))
+    assert any(wrong("", s) == 2 for s in range(6))
+    with pytest.raises(ConfigError, match="raise_types names 'v', not plan types of episode 'r'"):
+        replay(ep, strategy=base + ",raise_types=v", delay="recorded", prefill=warm)
+
+
 def test_a_correction_lowers_the_wrong_entry_only_where_the_loop_does(tmp_path: Path) -> None:
     # the seeded x -> z (count 1) runs wrong at step 10; the answer y corrects it at step 13.
-    # lower=drop (textbook, coela): x -> z falls to 0 and is dropped, the cache ends with
-    # None -> x and x -> y; lower=never (combo, coherent only ever add counts): x -> z stays
+    # lower=drop (textbook): x -> z falls to 0 and is dropped, the cache ends with None -> x and
+    # x -> y; lower=floor1 (coela: C - 1, never below 1) and never (combo, coherent only ever
+    # add counts): x -> z stays
     from cachesim.policies import Seed, WarmStart
     from cachesim.strategies.agenticcache import LOOP_DEFAULTS, LOOP_KNOBS
 
@@ -268,10 +290,11 @@ def test_a_correction_lowers_the_wrong_entry_only_where_the_loop_does(tmp_path: 
                                                    ("y", 10, {"held": 0}, 1, 1.0, 10, 1)]})
     warm = WarmStart(order=2, seeds=(Seed(None, (None,), "x", 5, {}), Seed(None, ("x",), "z", 1, {})))
     got = {v: replay(ep, strategy=f"agenticcache:query_period=12,lower={v}", prefill=warm).totals
-           for v in ("drop", "never")}
-    assert got["drop"]["corrections"] == got["never"]["corrections"] == 1
+           for v in ("drop", "never", "floor1")}
+    assert got["drop"]["corrections"] == got["never"]["corrections"] == got["floor1"]["corrections"] == 1
     assert got["drop"]["cache_entries_per_episode"] == 2 and got["never"]["cache_entries_per_episode"] == 3
+    assert got["floor1"]["cache_entries_per_episode"] == 3
     assert replay(ep, strategy="agenticcache:query_period=12", prefill=warm).totals == got["drop"]
     k = LOOP_KNOBS.index("lower")
     assert {m: row[k] for m, row in LOOP_DEFAULTS.items()} == {
-        "textbook": "drop", "coela": "drop", "combo": "never", "coherent": "never"}
+        "textbook": "drop", "coela": "floor1", "combo": "never", "coherent": "never"}

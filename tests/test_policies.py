@@ -61,14 +61,14 @@ class Cache:
     def predict(self, a, ctx, row, exclude=0, relax=0, fast=0):
         return int(self.h.predict(self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude, relax, fast))
 
-    def confirm(self, a, ctx, row, t):
-        self.h.confirm(self.ps, self.pd, self.ki, self.kf, a, ctx, row, t)
+    def confirm(self, a, ctx, row, t, add=1):
+        self.h.confirm(self.ps, self.pd, self.ki, self.kf, a, ctx, row, t, add)
 
-    def correct(self, a, ctx, row, answer, wrong):
-        self.h.correct(self.ps, self.pd, self.ki, self.kf, a, ctx, row, answer, wrong)
+    def correct(self, a, ctx, row, answer, wrong, add=1, floor=0):
+        self.h.correct(self.ps, self.pd, self.ki, self.kf, a, ctx, row, answer, wrong, add, floor)
 
-    def insert(self, a, ctx, row, t):
-        self.h.insert(self.ps, self.pd, self.ki, self.kf, a, ctx, row, t)
+    def insert(self, a, ctx, row, t, add=1):
+        self.h.insert(self.ps, self.pd, self.ki, self.kf, a, ctx, row, t, add)
 
     def size(self, a):
         return int(self.h.size(self.ps, a))
@@ -343,18 +343,18 @@ def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax, fast):
     return best
 
 
-def confirm(ps, pd, ki, kf, a, ctx, row, t):
-    ps.counts[a, ctx, t] += 1
+def confirm(ps, pd, ki, kf, a, ctx, row, t, add):
+    ps.counts[a, ctx, t] += add
 
 
-def correct(ps, pd, ki, kf, a, ctx, row, answer, wrong):
-    ps.counts[a, ctx, answer] += 1
-    if wrong >= 0 and wrong != answer and ps.counts[a, ctx, wrong] > 0:
+def correct(ps, pd, ki, kf, a, ctx, row, answer, wrong, add, floor):
+    ps.counts[a, ctx, answer] += add
+    if wrong >= 0 and wrong != answer and ps.counts[a, ctx, wrong] > max(floor, 0):
         ps.counts[a, ctx, wrong] -= 1
 
 
-def insert(ps, pd, ki, kf, a, ctx, row, t):
-    ps.counts[a, ctx, t] += 1
+def insert(ps, pd, ki, kf, a, ctx, row, t, add):
+    ps.counts[a, ctx, t] += add
 
 
 def size(ps, a):

@@ -87,14 +87,14 @@ class Hooks:
     def predict(self, a: int, ctx: int, row: int, exclude: int = 0, relax: int = 0, fast: int = 0) -> int:
         return int(self.h["predict"](self.ps, self.pd, self.ki, self.kf, self.dr, a, ctx, row, exclude, relax, fast))
 
-    def confirm(self, a: int, ctx: int, row: int, t: int) -> None:
-        self.h["confirm"](self.ps, self.pd, self.ki, self.kf, a, ctx, row, t)
+    def confirm(self, a: int, ctx: int, row: int, t: int, add: int = 1) -> None:
+        self.h["confirm"](self.ps, self.pd, self.ki, self.kf, a, ctx, row, t, add)
 
-    def correct(self, a: int, ctx: int, row: int, answer: int, wrong: int) -> None:
-        self.h["correct"](self.ps, self.pd, self.ki, self.kf, a, ctx, row, answer, wrong)
+    def correct(self, a: int, ctx: int, row: int, answer: int, wrong: int, add: int = 1, floor: int = 0) -> None:
+        self.h["correct"](self.ps, self.pd, self.ki, self.kf, a, ctx, row, answer, wrong, add, floor)
 
-    def insert(self, a: int, ctx: int, row: int, t: int) -> None:
-        self.h["insert"](self.ps, self.pd, self.ki, self.kf, a, ctx, row, t)
+    def insert(self, a: int, ctx: int, row: int, t: int, add: int = 1) -> None:
+        self.h["insert"](self.ps, self.pd, self.ki, self.kf, a, ctx, row, t, add)
 
     def size(self, a: int) -> int:
         return int(self.h["size"](self.ps, a))
@@ -217,7 +217,8 @@ def run_scenario(data, warm, cfg, ops, useed) -> list[int]:
                 assert got == oracle.predict(a, ctx, row, ex, relax, fast)
                 out.append(got)
             else:
-                args = (a, ctx, row, t, wrong) if kind == "correct" else (a, ctx, row, t)
+                add = 2 if flags & 16 else 1              # reuse the drawn flags: +2 and a floor of 1 now and then
+                args = (a, ctx, row, t, wrong, add, 1 if flags & 8 else 0) if kind == "correct" else (a, ctx, row, t, add)
                 getattr(hooks, kind)(*args)
                 getattr(oracle, kind)(*args)
             check()
@@ -421,9 +422,9 @@ def test_the_oracle_policy_predicts_the_reference_plan() -> None:
     assert oracle_kernel.predict(ps, pd, ki, kf, dr, 1, ctx, 0, 0b100, 0, 0) == -1
     assert oracle_kernel.predict(ps, pd, ki, kf, dr, 0, ctx, 1, 0b110, 0, 0) == 0
     oracle_kernel.executed(ps, pd, ki, 0, 1)
-    oracle_kernel.confirm(ps, pd, ki, kf, 0, ctx, 0, 2)
-    oracle_kernel.correct(ps, pd, ki, kf, 0, ctx, 0, 2, -1)
-    oracle_kernel.insert(ps, pd, ki, kf, 0, ctx, 0, 2)
+    oracle_kernel.confirm(ps, pd, ki, kf, 0, ctx, 0, 2, 1)
+    oracle_kernel.correct(ps, pd, ki, kf, 0, ctx, 0, 2, -1, 1, 0)
+    oracle_kernel.insert(ps, pd, ki, kf, 0, ctx, 0, 2, 1)
     assert oracle_kernel.size(ps, 0) == 0 and oracle_kernel.error(ps) == 0
     assert oracle_kernel.entries(ps, 0) == [] and oracle_kernel.entry_bytes(pd) == 0
     assert int(dr.cur[S_POLICY]) == 0

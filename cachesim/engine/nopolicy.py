@@ -42,15 +42,15 @@ def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax, fast):
     return -1
 
 
-def confirm(ps, pd, ki, kf, a, ctx, row, t):
+def confirm(ps, pd, ki, kf, a, ctx, row, t, add):
     pass
 
 
-def correct(ps, pd, ki, kf, a, ctx, row, answer, wrong):
+def correct(ps, pd, ki, kf, a, ctx, row, answer, wrong, add, floor):
     pass
 
 
-def insert(ps, pd, ki, kf, a, ctx, row, t):
+def insert(ps, pd, ki, kf, a, ctx, row, t, add):
     pass
 
 

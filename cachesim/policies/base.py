@@ -14,8 +14,11 @@ A policy (a plan cache) is a frozen config dataclass registered in :data:`POLICI
                                  :data:`MISS`; types in the bit mask ``exclude`` are not
                                  candidates, those in the bit mask ``fast`` are taken before
                                  any other; ``relax``: how to look up (:data:`RELAX_REPEAT`...)
-``confirm(..., agent, ctx, row, t)``, ``correct(..., agent, ctx, row, answer, wrong)``,
-``insert(..., agent, ctx, row, t)``   learning from LLM answers
+``confirm(..., agent, ctx, row, t, add)``, ``correct(..., agent, ctx, row, answer, wrong, add, floor)``,
+``insert(..., agent, ctx, row, t, add)``   learning from LLM answers: ``add`` is what the answer
+                                 adds to its transition's count (1; CoELA's grasp and transport
+                                 types 2), ``floor`` the count a lowered ``wrong`` entry keeps at
+                                 least (0: dropped at 0)
 ``size(ps, agent)``, ``error(ps)``    entries held; 1 when the job needs a larger ``hint``
 ``entries(ps, agent)``           (Python) the cache's entries, for inspection
 

@@ -529,9 +529,9 @@ def _evict(ei, head, n, s, c, lfu):
 
 
 @njit(_nrt=False)
-def _add(ei, lo, hi, head, n, s, M, clock, cap, lfu, c, ctx, row, t):
-    """Add the absent entry ``<ctx -> t>`` at the state of ``row`` (evicting first when the cache
-    is full; the error flag raised when the pool is used up)."""
+def _add(ei, lo, hi, head, n, s, M, clock, cap, lfu, c, ctx, row, t, count):
+    """Add the absent entry ``<ctx -> t>`` with ``count`` at the state of ``row`` (evicting first
+    when the cache is full; the error flag raised when the pool is used up)."""
     if cap and n[c] >= cap:
         _evict(ei, head, n, s, c, lfu)
     prev, _ = _locate(ei, head, c, ctx, t)
@@ -545,7 +545,7 @@ def _add(ei, lo, hi, head, n, s, M, clock, cap, lfu, c, ctx, row, t):
         s[S_ERR] = 1
         return
     ei[e, E_NEXT] = t
-    ei[e, E_COUNT] = 1
+    ei[e, E_COUNT] = count
     ei[e, E_LAST] = s[S_TICK]
     ei[e, E_USES] = 0
     ei[e, E_OBS] = 1
@@ -583,13 +583,17 @@ def _widen(lo, hi, M, clock, e, row):
 
 
 @njit(_nrt=False)
-def _lower(ei, head, n, s, c, ctx, t):
-    """``C - 1`` for ``<ctx -> t>`` if present; dropped at 0."""
+def _lower(ei, head, n, s, c, ctx, t, floor):
+    """``C - 1`` for ``<ctx -> t>`` if present: dropped at 0 (``floor`` 0), or never below
+    ``floor``."""
     prev, e = _locate(ei, head, c, ctx, t)
     if e != -1:
-        ei[e, E_COUNT] -= 1
-        if ei[e, E_COUNT] <= 0:
-            _unlink(ei, head, n, s, c, ctx, prev, e)
+        if floor <= 0:
+            ei[e, E_COUNT] -= 1
+            if ei[e, E_COUNT] <= 0:
+                _unlink(ei, head, n, s, c, ctx, prev, e)
+        elif ei[e, E_COUNT] > floor:
+            ei[e, E_COUNT] -= 1
 
 
 # The hooks below stay small so that a caller's compiler inlines them; the work is done by the
@@ -597,17 +601,17 @@ def _lower(ei, head, n, s, c, ctx, t):
 # arrays' fields).
 
 @njit(_nrt=False)
-def _learn(ps, pd, ki, c, ctx, row, t):
-    """Add ``<ctx -> t>`` at the state of ``row``, or raise its count and widen its ranges to that
-    state (one more observation)."""
+def _learn(ps, pd, ki, c, ctx, row, t, add):
+    """Add ``<ctx -> t>`` with count ``add`` at the state of ``row``, or raise its count by ``add``
+    and widen its ranges to that state (one more observation)."""
     ei = ps.ei
     M = pd.M
     ps.s[S_TICK] += 1
     _, e = _locate(ei, ps.head, c, ctx, t)
     if e == -1:
-        _add(ei, ps.lo, ps.hi, ps.head, ps.n, ps.s, M, pd.clock, ki[KI_CAPACITY], ki[KI_LFU], c, ctx, row, t)
+        _add(ei, ps.lo, ps.hi, ps.head, ps.n, ps.s, M, pd.clock, ki[KI_CAPACITY], ki[KI_LFU], c, ctx, row, t, add)
         return
-    ei[e, E_COUNT] += 1
+    ei[e, E_COUNT] += add
     ei[e, E_LAST] = ps.s[S_TICK]
     ei[e, E_OBS] += 1
     lo = ps.lo
@@ -620,34 +624,36 @@ def _learn(ps, pd, ki, c, ctx, row, t):
 
 
 @njit(_nrt=False)
-def confirm(ps, pd, ki, kf, a, ctx, row, t):
-    """The LLM's answer ``t`` was executed after ``ctx``: ``C + 1`` (a new entry if none) and ``N_conf + 1``."""
+def confirm(ps, pd, ki, kf, a, ctx, row, t, add):
+    """The LLM's answer ``t`` was executed after ``ctx``: ``C + add`` (a new entry if none) and
+    ``N_conf + 1``."""
     c = ps.cache_of[a]
     ps.nconf[c, t] += 1
     ei = ps.ei
     _, e = _locate(ei, ps.head, c, ctx, t)
     ps.s[S_TICK] += 1
     if e == -1:
-        _add(ei, ps.lo, ps.hi, ps.head, ps.n, ps.s, pd.M, pd.clock, ki[KI_CAPACITY], ki[KI_LFU], c, ctx, row, t)
+        _add(ei, ps.lo, ps.hi, ps.head, ps.n, ps.s, pd.M, pd.clock, ki[KI_CAPACITY], ki[KI_LFU], c, ctx, row, t, add)
     else:
-        ei[e, E_COUNT] += 1
+        ei[e, E_COUNT] += add
         ei[e, E_LAST] = ps.s[S_TICK]
 
 
 @njit(_nrt=False)
-def correct(ps, pd, ki, kf, a, ctx, row, answer, wrong):
+def correct(ps, pd, ki, kf, a, ctx, row, answer, wrong, add, floor):
     """The LLM answered ``answer`` where the cache had ``wrong`` (-1: none): the answer is
-    learned at ``row``'s state, the wrong entry's count lowered (dropped at 0)."""
+    learned at ``row``'s state (``C + add``), the wrong entry's count lowered (dropped at 0, or
+    kept at ``floor`` at least)."""
     c = ps.cache_of[a]
     ps.nconf[c, answer] += 1
-    _learn(ps, pd, ki, c, ctx, row, answer)
+    _learn(ps, pd, ki, c, ctx, row, answer, add)
     if wrong >= 0 and wrong != answer:
-        _lower(ps.ei, ps.head, ps.n, ps.s, c, ctx, wrong)
+        _lower(ps.ei, ps.head, ps.n, ps.s, c, ctx, wrong, floor)
 
 
 @njit(_nrt=False)
-def insert(ps, pd, ki, kf, a, ctx, row, t):
-    """A miss answered ``t``: learned at ``row``'s state, ``N_conf + 1``."""
+def insert(ps, pd, ki, kf, a, ctx, row, t, add):
+    """A miss answered ``t``: learned at ``row``'s state (``C + add``), ``N_conf + 1``."""
     c = ps.cache_of[a]
     ps.nconf[c, t] += 1
-    _learn(ps, pd, ki, c, ctx, row, t)
+    _learn(ps, pd, ki, c, ctx, row, t, add)

@@ -67,17 +67,17 @@ def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax, fast):
 
 
 @njit(_nrt=False)
-def confirm(ps, pd, ki, kf, a, ctx, row, t):
+def confirm(ps, pd, ki, kf, a, ctx, row, t, add):
     pass
 
 
 @njit(_nrt=False)
-def correct(ps, pd, ki, kf, a, ctx, row, answer, wrong):
+def correct(ps, pd, ki, kf, a, ctx, row, answer, wrong, add, floor):
     pass
 
 
 @njit(_nrt=False)
-def insert(ps, pd, ki, kf, a, ctx, row, t):
+def insert(ps, pd, ki, kf, a, ctx, row, t, add):
     pass
 
 

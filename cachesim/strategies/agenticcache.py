@@ -48,8 +48,9 @@ which may be set on its own:
   wait until every one of those queries has answered, and then lose one step, the all-wait step
   COMBO still takes (``MECHANICS.md`` 2.5).
 * ``lower``: whether a correction lowers the entry of the plan that was running at the query:
-  ``drop`` (``C - 1``, dropped at 0; the paper's text and CoELA, which floors it at 1 instead)
-  or ``never`` (COMBO and COHERENT only ever add counts, ``MECHANICS.md`` 2.5, 3.5).
+  ``drop`` (``C - 1``, dropped at 0; the paper's text), ``floor1`` (``C - 1`` but never below 1:
+  CoELA's ``miss()``) or ``never`` (COMBO and COHERENT only ever add counts, ``MECHANICS.md``
+  2.5, 3.5).
 * ``importance``: ``live``, the policy's importance as its counts stand (the paper: ``N_conf /
   N_cand`` counted as the episode goes); ``frozen``, the warm start's selection rate, never
   updated, a type it never counted at 0.5 (COMBO: "existing rates are never changed").
@@ -69,6 +70,10 @@ candidates and on TDW-COOK a "my next" pick (``place_on_plate``, ``place_in_puzz
 ``pick_from_private_region_my_next``, ``pick_from_cutting_board_my_next_ready`` and
 ``_to_cut``, those the trace has). Unlike ``first``, a fast type the cache does not list for
 the context is not run.
+
+``raise_types``: plan types whose answers add 2 to their transition's count instead of 1 (a
+confirmation, a correction or a miss's answer): ``"a|b"``, ``""``, or ``"loop"`` (default): under
+``coela`` "go grasp target" and "transport" (CoELA's ``hit`` and ``miss``, ``MECHANICS.md`` 1.5).
 
 Decision: a kept answer (``apply="next"``) runs first, if still executable. Otherwise the policy
 predicts from the agent's context and the pending decision's state. A prediction is a hit and
@@ -182,7 +187,7 @@ APPLIES = ("replace", "next")
 REQUERIES = ("after_plan", "alternate", "always")
 ORACLES = ("none", "chains")
 ALL_WAITS = ("first", "every")
-LOWERS = ("drop", "never")
+LOWERS = ("drop", "never", "floor1")
 RANGES = ("filter", "ignore")
 RANKINGS = ("policy", "count")
 IMPORTANCES = ("live", "frozen")
@@ -194,7 +199,7 @@ APPLY_REPLACE, APPLY_NEXT = range(2)
 REQ_AFTER_PLAN, REQ_ALTERNATE, REQ_ALWAYS = range(3)
 ORACLE_NONE, ORACLE_CHAINS = range(2)
 ALLWAIT_FIRST, ALLWAIT_EVERY = range(2)
-LOWER_DROP, LOWER_NEVER = range(2)
+LOWER_DROP, LOWER_NEVER, LOWER_FLOOR1 = range(3)
 RANGES_FILTER, RANGES_IGNORE = range(2)
 RANK_POLICY, RANK_COUNT = range(2)
 IMP_LIVE, IMP_FROZEN = range(2)
@@ -204,7 +209,7 @@ LOOP_KNOBS = ("fallback", "miss", "updater", "stale", "apply", "requery", "oracl
 LOOP_DEFAULTS: dict[str, tuple[str, ...]] = {
     "textbook": ("none", "block", "periodic", "drop", "replace", "after_plan", "none", "first", "drop", "filter",
                  "policy", "live", "none"),
-    "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan", "none", "first", "drop",
+    "coela": ("unfiltered", "random", "back_to_back", "run", "replace", "after_plan", "none", "first", "floor1",
               "filter", "count", "live", "none"),
     "combo": ("none", "wait", "back_to_back", "run", "next", "alternate", "none", "every", "never", "ignore",
               "policy", "frozen", "rate1"),
@@ -232,7 +237,7 @@ UNBOUNDED = 1 << 40
 CacheData = namedtuple("CacheData", ["next_oracle", "first"])
 """``next_oracle[row]``: the agent's first decision at or after ``row`` with an oracle call (its
 ``row_end`` if none); ``first[0]``: the plan type id of the ``first`` knob, or -1; ``first[1]``:
-the bit mask of the ``fast_types`` knob's plan types."""
+the bit mask of the ``fast_types`` knob's plan types; ``first[2]``: that of ``raise_types``."""
 FIRST_BY_LOOP: dict[str, tuple[str, ...]] = {"coela": ("put into container",)}
 """The ``first`` plan types of each loop model that has some, the first of them the trace has: CoELA's
 "put first" (``MECHANICS.md`` 1.5, ``access()``)."""
@@ -242,6 +247,11 @@ FAST_TYPES_BY_LOOP: dict[str, tuple[str, ...]] = {
 """The ``fast_types`` of each loop model that has some (those the trace has): COMBO's fast
 tracks of place-on-plate and place-in-puzzle candidates, and on TDW-COOK of a "my next" pick
 (``MECHANICS.md`` 2.5)."""
+RAISE_TYPES_BY_LOOP: dict[str, tuple[str, ...]] = {"coela": ("go grasp target", "transport")}
+"""The ``raise_types`` of each loop model that has some: CoELA's ``hit`` and ``miss`` add 2 to a
+transition into "go grasp target" or "transport", 1 to any other (``MECHANICS.md`` 1.5)."""
+RAISE = 2
+"""What an answer of a ``raise_types`` type adds to its transition's count."""
 CacheState = namedtuple("CacheState", ["s", "m", "o"])
 """Per agent ``s[a, ...]``: the columns below; ``m[M_*]``: the job's resolved loop knobs; ``o``:
 the oracle's state."""
@@ -286,6 +296,7 @@ class AgenticCacheStrategyConfig:
     chain_max: int = 5
     first: str = "loop"
     fast_types: str = "loop"
+    raise_types: str = "loop"
 
     def __post_init__(self) -> None:
         if self.context not in CONTEXTS:
@@ -307,17 +318,8 @@ def prepare(data, cfg):
         raise ConfigError(f"agenticcache strategy: first={name!r} is not a plan type of episode "
                           f"{data.info.episode_id!r} ({', '.join(data.info.plan_types)})")
     first = data.info.plan_types.index(name) if name in data.info.plan_types else -1
-    if cfg.fast_types == "loop":
-        fast_names = [n for n in FAST_TYPES_BY_LOOP.get(loop, ()) if n in data.info.plan_types]
-    else:
-        fast_names = [n for n in cfg.fast_types.split("|") if n]
-        unknown = [n for n in fast_names if n not in data.info.plan_types]
-        if unknown:
-            raise ConfigError(f"agenticcache strategy: fast_types names {', '.join(map(repr, unknown))}, not plan "
-                              f"types of episode {data.info.episode_id!r} ({', '.join(data.info.plan_types)})")
-    fast = 0
-    for n in fast_names:
-        fast |= 1 << data.info.plan_types.index(n)
+    fast = _type_mask(data, "fast_types", cfg.fast_types, FAST_TYPES_BY_LOOP.get(loop, ()))
+    raised = _type_mask(data, "raise_types", cfg.raise_types, RAISE_TYPES_BY_LOOP.get(loop, ()))
     nxt = np.zeros(data.n_rows, dtype=np.int64)
     for lo, hi in zip(data.agent_lo, data.agent_hi, strict=True):
         k = hi
@@ -325,7 +327,25 @@ def prepare(data, cfg):
             if data.oracle and data.oracle[r][0]:
                 k = r
             nxt[r] = k
-    return CacheData(nxt, np.array([first, fast], dtype=np.int64))
+    return CacheData(nxt, np.array([first, fast, raised], dtype=np.int64))
+
+
+def _type_mask(data, knob: str, value: str, by_loop: tuple[str, ...]) -> int:
+    """The bit mask of the plan types a type-list knob names (``"a|b"``; ``"loop"``: the loop
+    model's, those the trace has)."""
+    types = data.info.plan_types
+    if value == "loop":
+        names = [n for n in by_loop if n in types]
+    else:
+        names = [n for n in value.split("|") if n]
+        unknown = [n for n in names if n not in types]
+        if unknown:
+            raise ConfigError(f"agenticcache strategy: {knob} names {', '.join(map(repr, unknown))}, not plan "
+                              f"types of episode {data.info.episode_id!r} ({', '.join(types)})")
+    mask = 0
+    for n in names:
+        mask |= 1 << types.index(n)
+    return mask
 
 
 def canonical(cfg: AgenticCacheStrategyConfig) -> AgenticCacheStrategyConfig:
@@ -629,7 +649,7 @@ def on_answer(j, q):
         ss.s[a, X_INFLIGHT] = -1
     if j.Q[q, Q.TAG] == MISS_Q or (waited and row == j.A[a, A.PENDING]):
         if updates:
-            P_insert(j.ps, j.pd, j.pki, j.pkf, a, ss.s[a, X_MISS_CTX], row, ans)
+            P_insert(j.ps, j.pd, j.pki, j.pkf, a, ss.s[a, X_MISS_CTX], row, ans, _added(j, ans))
         if waited and not _all_wait(j, a, ans):
             _run(j, a, P_context(j.ps, a), ans)
             if ss.m[M_REQUERY] == REQ_ALWAYS:
@@ -640,7 +660,7 @@ def on_answer(j, q):
     req = ss.m[M_REQUERY]
     if executed_since(j, a, j.Q[q, Q.P2], ans):
         if updates:
-            P_confirm(j.ps, j.pd, j.pki, j.pkf, a, ctx, row, ans)
+            P_confirm(j.ps, j.pd, j.pki, j.pkf, a, ctx, row, ans, _added(j, ans))
         if j.A[a, A.PENDING] == row and j.A[a, A.PTYPE] == ans:
             ss.s[a, X_CONFIRMED] = 1
         count(j, a, C.CONFIRMATIONS)
@@ -648,7 +668,9 @@ def on_answer(j, q):
             ss.s[a, X_SUPPRESS] = 1
     else:
         if updates:
-            P_correct(j.ps, j.pd, j.pki, j.pkf, a, ctx, row, ans, running if ss.m[M_LOWER] == LOWER_DROP else -1)
+            lower = ss.m[M_LOWER]
+            P_correct(j.ps, j.pd, j.pki, j.pkf, a, ctx, row, ans, -1 if lower == LOWER_NEVER else running,
+                      _added(j, ans), 1 if lower == LOWER_FLOOR1 else 0)
         count(j, a, C.CORRECTIONS)
         if j.A[a, A.PENDING] == row:
             ss.s[a, X_CORRECTED_ROW] = row
@@ -669,6 +691,11 @@ def on_answer(j, q):
             on_decision(j, a)
         return
     _back_to_back(j, a)
+
+
+def _added(j, t):
+    """What an answer of plan type ``t`` adds to its transition's count (``raise_types``)."""
+    return RAISE if (j.sd.first[2] >> t) & 1 else 1
 
 
 def _all_wait(j, a, forced):
