@@ -278,6 +278,26 @@ def test_raise_types_add_two_to_their_transitions(tmp_path: Path) -> None:
         replay(ep, strategy=base + ",raise_types=v", delay="recorded", prefill=warm)
 
 
+def test_wait_types_turn_a_lookup_into_a_miss(tmp_path: Path) -> None:
+    # the warm start predicts x at the first decision: a right hit; with wait_types=x (COHERENT's
+    # rule for its "_instruction" types, the coherent loop's default) the decision is a miss that
+    # blocks on its query (textbook), then runs the answer x
+    from cachesim.policies import Seed, WarmStart
+
+    ep = write_episode(tmp_path / "i.mcap", {"a": [_plan("x_instruction", 5, 2.0)]},
+                       types=("x_instruction", "y"))
+    warm = WarmStart(order=2, seeds=(Seed(None, (None,), "x_instruction", 5, {}),))
+    base = "agenticcache:loop=textbook,updates=false,replacement=false"
+    t = replay(ep, strategy=base, delay="recorded", prefill=warm).totals
+    assert (t["right_hits"], t["misses"], t["latency_s"]) == (1, 0, pytest.approx(5.0))
+    w = replay(ep, strategy=base + ",wait_types=x_instruction", delay="recorded", prefill=warm).totals
+    assert (w["right_hits"], w["misses"], w["llm_calls"], w["latency_s"]) == (0, 1, 1, pytest.approx(7.0))
+    assert replay(ep, strategy=base.replace("textbook", "coherent") + ",oracle=none,miss=block", delay="recorded",
+                  prefill=warm).totals["misses"] == 1
+    assert replay(ep, strategy=base.replace("textbook", "coherent") + ",oracle=none,miss=block,wait_types=",
+                  delay="recorded", prefill=warm).totals["misses"] == 0
+
+
 def test_a_correction_lowers_the_wrong_entry_only_where_the_loop_does(tmp_path: Path) -> None:
     # the seeded x -> z (count 1) runs wrong at step 10; the answer y corrects it at step 13.
     # lower=drop (textbook): x -> z falls to 0 and is dropped, the cache ends with None -> x and

@@ -75,6 +75,11 @@ the context is not run.
 confirmation, a correction or a miss's answer): ``"a|b"``, ``""``, or ``"loop"`` (default): under
 ``coela`` "go grasp target" and "transport" (CoELA's ``hit`` and ``miss``, ``MECHANICS.md`` 1.5).
 
+``wait_types``: plan types the cache never runs from a lookup: when its best candidate is one of
+them the decision is a miss (``"a|b"``, ``""``, or ``"loop"``, default: under ``coherent`` every
+type ending in ``_instruction``, which COHERENT leaves to the LLM unless the oracle's chain
+serves the decision, ``MECHANICS.md`` 3.5).
+
 Decision: a kept answer (``apply="next"``) runs first, if still executable. Otherwise the policy
 predicts from the agent's context and the pending decision's state. A prediction is a hit and
 runs at once: right if it serves the pending decision, else a wrong plan that runs for real
@@ -237,7 +242,8 @@ UNBOUNDED = 1 << 40
 CacheData = namedtuple("CacheData", ["next_oracle", "first"])
 """``next_oracle[row]``: the agent's first decision at or after ``row`` with an oracle call (its
 ``row_end`` if none); ``first[0]``: the plan type id of the ``first`` knob, or -1; ``first[1]``:
-the bit mask of the ``fast_types`` knob's plan types; ``first[2]``: that of ``raise_types``."""
+the bit mask of the ``fast_types`` knob's plan types; ``first[2]``: that of ``raise_types``;
+``first[3]``: that of ``wait_types``."""
 FIRST_BY_LOOP: dict[str, tuple[str, ...]] = {"coela": ("put into container",)}
 """The ``first`` plan types of each loop model that has some, the first of them the trace has: CoELA's
 "put first" (``MECHANICS.md`` 1.5, ``access()``)."""
@@ -252,6 +258,10 @@ RAISE_TYPES_BY_LOOP: dict[str, tuple[str, ...]] = {"coela": ("go grasp target", 
 transition into "go grasp target" or "transport", 1 to any other (``MECHANICS.md`` 1.5)."""
 RAISE = 2
 """What an answer of a ``raise_types`` type adds to its transition's count."""
+WAIT_TYPES_BY_LOOP: dict[str, tuple[str, ...]] = {"coherent": ("*_instruction",)}
+"""The ``wait_types`` of each loop model that has some (``*x``: every type of the trace ending in
+``x``): COHERENT waits for the LLM when its best bigram is an ``_instruction`` type and no
+oracle chain serves the decision (``MECHANICS.md`` 3.5, selection step 7)."""
 CacheState = namedtuple("CacheState", ["s", "m", "o"])
 """Per agent ``s[a, ...]``: the columns below; ``m[M_*]``: the job's resolved loop knobs; ``o``:
 the oracle's state."""
@@ -297,6 +307,7 @@ class AgenticCacheStrategyConfig:
     first: str = "loop"
     fast_types: str = "loop"
     raise_types: str = "loop"
+    wait_types: str = "loop"
 
     def __post_init__(self) -> None:
         if self.context not in CONTEXTS:
@@ -320,6 +331,7 @@ def prepare(data, cfg):
     first = data.info.plan_types.index(name) if name in data.info.plan_types else -1
     fast = _type_mask(data, "fast_types", cfg.fast_types, FAST_TYPES_BY_LOOP.get(loop, ()))
     raised = _type_mask(data, "raise_types", cfg.raise_types, RAISE_TYPES_BY_LOOP.get(loop, ()))
+    waits = _type_mask(data, "wait_types", cfg.wait_types, WAIT_TYPES_BY_LOOP.get(loop, ()))
     nxt = np.zeros(data.n_rows, dtype=np.int64)
     for lo, hi in zip(data.agent_lo, data.agent_hi, strict=True):
         k = hi
@@ -327,15 +339,15 @@ def prepare(data, cfg):
             if data.oracle and data.oracle[r][0]:
                 k = r
             nxt[r] = k
-    return CacheData(nxt, np.array([first, fast, raised], dtype=np.int64))
+    return CacheData(nxt, np.array([first, fast, raised, waits], dtype=np.int64))
 
 
 def _type_mask(data, knob: str, value: str, by_loop: tuple[str, ...]) -> int:
     """The bit mask of the plan types a type-list knob names (``"a|b"``; ``"loop"``: the loop
-    model's, those the trace has)."""
+    model's, those the trace has, ``*x`` every type ending in ``x``)."""
     types = data.info.plan_types
     if value == "loop":
-        names = [n for n in by_loop if n in types]
+        names = [n for p in by_loop for n in types if (n.endswith(p[1:]) if p.startswith("*") else n == p)]
     else:
         names = [n for n in value.split("|") if n]
         unknown = [n for n in names if n not in types]
@@ -566,6 +578,8 @@ def on_decision(j, a):
     t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, relax | rank, fast)
     if t == -1 and ss.m[M_FALLBACK] and relax == 0:
         t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, RELAX_REPEAT | rank, fast)
+    if t != -1 and (j.sd.first[3] >> t) & 1:
+        t = -1
     if t != -1:
         log_decision(j, a, K_RIGHT if serves(j, a, t) >= 0 else K_WRONG, t)
         _run(j, a, ctx, t)
