@@ -449,6 +449,7 @@ _ERRORS = {
 
 _EV_PL = [L.H.EVENTS, L.H.PLANS]
 _ERR, _N_EV, _N_PL, _E_NEED, _E_OK = int(L.S.ERR), int(L.S.N_EV), int(L.S.N_PL), int(L.E_NEED), int(L.E_OK)
+_HEAD = [_ERR, _N_EV, _N_PL]
 
 
 @dataclass
@@ -624,8 +625,14 @@ class _Batch:
             OUT_EV = np.empty((n_ev, L.EV_COLS), dtype=np.int64)
             OUT_PL = np.empty((n_pl, L.PL_COLS), dtype=np.int64)
             fn(lst, OUT_S, OUT_C, OUT_EV, OUT_PL, off)
+            heads = OUT_S[:, _HEAD].tolist()
             for (e, c), (s0, c0, e0, p0, n_ag, cap_ev, cap_pl) in zip(calls, off.tolist(), strict=True):
                 n = len(c.g.lanes)
+                err, n_ev, n_pl = heads[s0]
+                if n == 1 and err == _E_OK:  # one lane: its result without the general collect's reshapes
+                    outs[e][c.g.lanes[0]] = JobResult(c.data, OUT_S[s0], OUT_C[c0:c0 + n_ag], OUT_EV[e0:e0 + n_ev],
+                                                      OUT_PL[p0:p0 + n_pl], c.g.models, c.entry_bytes)
+                    continue
                 again = c.collect(OUT_S[s0:s0 + n], OUT_C[c0:c0 + n * n_ag].reshape(n, n_ag, L.N_C),
                                   OUT_EV[e0:e0 + n * cap_ev].reshape(n, cap_ev, L.EV_COLS),
                                   OUT_PL[p0:p0 + n * cap_pl].reshape(n, cap_pl, L.PL_COLS), outs[e], range(n))
