@@ -16,7 +16,10 @@ embedded as :data:`cachesim.synth.calibration.TABLE2_SYNC`):
    ``train/``, as the artifact's prefills) under
    the ``recorded`` and ``lognormal`` delay models, each beside the measured baseline and the
    replayed sync, and the mean over cells beside the paper's headline for AgenticCache;
-3. *mechanisms*: the facts (counted on the corpus and the replays) that explain the differences.
+3. *mechanisms*: the facts (counted on the corpus and the replays) that explain the differences,
+   and a cross-check of the synthetic traces against real data: AgenticCache warm-started from
+   the artifact's own cache files (:data:`ARTIFACT_PREFILLS`, under ``../shared/artifact``; left
+   out when that folder is absent).
 
 :func:`render` writes the page as Markdown and :func:`write_fidelity` writes it atomically (a
 temporary file in the same folder, then a rename). ``make figures`` calls it through
@@ -82,6 +85,18 @@ PAPER_HIT_RATES: dict[str, tuple[float, float | None]] = {
 """The paper's AgenticCache hit rates (Figure 8a, ``shared/artifact/README.md``): 39-46 % on
 TDW-COOK, over 66 % on TDW-GAME, at least 73 % on BEHAVIOR-1K (None: no upper bound given)."""
 
+DEFAULT_ARTIFACT = (REPO / ".." / "shared" / "artifact").resolve()
+"""The published data folder beside the repository (absent in a user's clone)."""
+ARTIFACT_PREFILLS: dict[str, tuple[str, ...]] = {
+    "tdw-mat": ("tdw-mat/action_2gram_grouped_by_start_v4.txt",),
+    "tdw-cook": ("tdw-cook/cook_cache_data.json",),
+    "tdw-game": ("tdw-game/game_cache_data.json",),
+    "behavior-1k": ("behavior-1k/cache_data_robot_arm.json", "behavior-1k/cache_data_robot_dog.json",
+                    "behavior-1k/cache_data_quadrotor.json"),
+}
+"""The cache files each artifact prefills its cache from at run time (``shared/artifact/README.md``),
+relative to the published data folder: the cross-check of section 3 replays the traces with them."""
+
 PROFILE_MODULES: dict[str, str] = {"tdw-mat": "cachesim.synth.tdw_mat", "tdw-cook": "cachesim.synth.tdw_cook",
                                    "tdw-game": "cachesim.synth.tdw_game", "behavior-1k": "cachesim.synth.behavior_1k"}
 
@@ -114,6 +129,9 @@ class Fidelity:
     facts: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
     sensitivity: pl.DataFrame = field(default_factory=pl.DataFrame)
+    artifact: pl.DataFrame | None = None
+    """Section 3's cross-check: AgenticCache (recorded delays) warm-started from the artifact's own
+    cache files, per cell; None when the published data folder was not given or not found."""
 
 
 # -- computing -------------------------------------------------------------------------------------
@@ -164,9 +182,12 @@ def _trace_facts(eps: Sequence[Episode]) -> dict[str, Any]:
 
 def compute_fidelity(corpus: str | os.PathLike[str], *, seed: int = 0, benchmarks: Sequence[str] | None = None,
                      models: Sequence[str] | None = None, strategies: Sequence[str] = STRATEGIES,
-                     delays: Sequence[str] = DELAYS, label: str | None = None, env_factors: bool = True) -> Fidelity:
+                     delays: Sequence[str] = DELAYS, label: str | None = None, env_factors: bool = True,
+                     artifact: str | os.PathLike[str] | None = DEFAULT_ARTIFACT) -> Fidelity:
     """Replay every benchmark x model folder of ``corpus`` (those with a measured baseline) with
-    every strategy and delay model, and set the results beside the measured baselines."""
+    every strategy and delay model, and set the results beside the measured baselines.
+    ``artifact``: the published data folder, whose cache files warm-start the cross-check of
+    section 3 (None, or a folder that does not exist: left out)."""
     t0 = time.perf_counter()
     root = Path(corpus)
     bundle = Bundle(root)
@@ -176,6 +197,9 @@ def compute_fidelity(corpus: str | os.PathLike[str], *, seed: int = 0, benchmark
         raise ConfigError(f"no benchmark x model folder under {str(root)!r} has a measured baseline in Table 2")
     if "sync" not in strategies:
         raise ConfigError("the strategies must include 'sync' (every ratio is taken to it)")
+    art = Path(artifact) if artifact is not None and Path(artifact).is_dir() else None
+    art_rows: list[dict[str, Any]] = []
+    art_prefills: dict[str, Any] = {}
     cal_rows: list[dict[str, Any]] = []
     strat_rows: list[dict[str, Any]] = []
     facts: dict[str, Any] = {"cells": {}, "n_episodes": {}, "generator": set()}
@@ -228,6 +252,17 @@ def compute_fidelity(corpus: str | os.PathLike[str], *, seed: int = 0, benchmark
             "max_latency_s": tf["env_s"] + (closed.calls or 0.0) * hi,
         })
         facts["cells"][(b, m)] = tf
+        if art is not None and b in ARTIFACT_PREFILLS:
+            if b not in art_prefills:
+                art_prefills[b] = artifact_prefill(art, b)
+            own = results.get(("recorded", "agenticcache"))
+            if own is not None:
+                pub = cachesim.replay(eps, strategy="agenticcache", delay="recorded", seed=seed,
+                                      prefill=art_prefills[b], record_events=False)
+                o, q = _per_episode(own), _per_episode(pub)
+                art_rows.append({"benchmark": b, "model": m, "hit_rate": o["hit_rate"], "success": o["success"],
+                                 "artifact_hit_rate": q["hit_rate"], "artifact_success": q["success"],
+                                 "misses": o["misses"], "artifact_misses": q["misses"]})
         for delay in delays:
             sync = _per_episode(results[(delay, "sync")])
             for s in strategies:
@@ -250,7 +285,17 @@ def compute_fidelity(corpus: str | os.PathLike[str], *, seed: int = 0, benchmark
     hl = pl.concat([headline_frame(st, s) for s in ("agenticcache", TEXTBOOK) if s in strategies])
     sens = env_sensitivity(bundle, sets, seed=seed) if env_factors else pl.DataFrame()
     return Fidelity(root, label or str(root), seed, cal, st, hl, facts,
-                    seconds=time.perf_counter() - t0, sensitivity=sens)
+                    seconds=time.perf_counter() - t0, sensitivity=sens,
+                    artifact=pl.DataFrame(art_rows) if art is not None and art_rows else None)
+
+
+def artifact_prefill(artifact: Path, benchmark: str) -> Any:
+    """The prefill of ``benchmark``'s published cache files (:data:`ARTIFACT_PREFILLS`), as
+    ``cachesim import-cache`` builds it."""
+    from cachesim.cachefiles import load_cache_file
+    from cachesim.prefill import Prefill
+
+    return Prefill.combine(Prefill.from_table(load_cache_file(artifact / f)) for f in ARTIFACT_PREFILLS[benchmark])
 
 
 def with_env_time(ep: Episode, factor: float) -> Episode | None:
@@ -707,10 +752,51 @@ def _mechanisms(f: Fidelity) -> list[str]:
         "of a hit (per decision or per step; whether a step that runs an arrived LLM answer counts) is not "
         "published; the replay counts per decision, a decision that runs a kept answer being neither.")
     L.append("")
+    L.extend(_artifact_check(f))
     L.extend(_sensitivity(f))
     L.append(f"Regenerate with `make figures` (or `python -m analysis.fidelity {f.corpus_label}`); the paper-sized "
              "corpus comes from `make traces-paper`.")
     return L
+
+
+def _artifact_check(f: Fidelity) -> list[str]:
+    """Section 3's cross-check of the synthetic traces against the artifact's own cache files."""
+    if f.artifact is None:
+        return ["*The artifact's own cache files* (`../shared/artifact`) were not found, so the cross-check of the "
+                "traces against them is left out.", ""]
+    a = f.artifact
+    rows = []
+    for r in a.iter_rows(named=True):
+        lo, hi = PAPER_HIT_RATES.get(r["benchmark"], (None, None))
+        paper = "-" if lo is None else (f"{100 * lo:.0f}-{100 * hi:.0f} %" if hi is not None else f">= {100 * lo:.0f} %")
+        rows.append([r["benchmark"], r["model"], f"{100 * r['hit_rate']:.0f} %", f"{100 * r['artifact_hit_rate']:.0f} %",
+                     paper, f"{r['misses']:.1f}", f"{r['artifact_misses']:.1f}", f"{100 * r['success']:.1f}",
+                     f"{100 * r['artifact_success']:.1f}"])
+    d = a["artifact_hit_rate"] - a["hit_rate"]
+    inside, above, below = [], [], []
+    for bench in a["benchmark"].unique(maintain_order=True).to_list():
+        lo, hi = PAPER_HIT_RATES.get(bench, (None, None))
+        if lo is None:
+            continue
+        g = a.filter(pl.col("benchmark") == bench)["artifact_hit_rate"]
+        (below if float(g.min()) < lo else above if hi is not None and float(g.max()) > hi else inside).append(bench)
+    files = "; ".join(f"{b}: {', '.join(f'`{x}`' for x in fs)}" for b, fs in ARTIFACT_PREFILLS.items())
+    return [
+        "**A cross-check against real data.** The traces' plan sequences are synthetic; the artifact's cache files "
+        "were counted on real GPT-5 runs. Replaying the traces with AgenticCache warm-started from those files "
+        f"(`cachesim import-cache`; {files}), instead of from the traces' own training episodes, shows how well "
+        "the real transition tables predict the synthetic sequences (recorded delays; misses per episode):",
+        "",
+        _table(["benchmark", "model", "hit rate: traces' warm start", "artifact's files", "paper", "misses: traces'",
+                "artifact's", "success %: traces'", "artifact's"], rows, "ll" + "r" * 7),
+        "",
+        f"With the real tables the hit rate moves by {100 * float(d.min()):+.0f} to {100 * float(d.max()):+.0f} points"
+        f" and lies within the published range on: {', '.join(inside) or 'none'}; above it on: "
+        f"{', '.join(above) or 'none'}; below it on: {', '.join(below) or 'none'}. Above it, the synthetic sequences "
+        "follow the real runs' transitions more closely than the real evaluation runs did, or Figure 8a counts hits "
+        "otherwise than per decision; the replay cannot tell which.",
+        "",
+    ]
 
 
 def _sensitivity(f: Fidelity) -> list[str]:

@@ -140,3 +140,25 @@ def test_default_corpus_falls_back_to_the_bundled_traces(tmp_path: Path) -> None
     assert F.default_corpus(tmp_path) == tmp_path / "traces"
     (paper / "a.mcap").write_bytes(b"")
     assert F.default_corpus(tmp_path) == tmp_path / ".cache" / "traces-paper"
+
+
+def test_the_cross_check_replays_with_the_artifacts_cache_files(corpus: Path, artifact: Path) -> None:
+    """Section 3's cross-check: AgenticCache warm-started from the artifact's own cache files of
+    each benchmark (those ``cachesim import-cache`` reads), beside the traces' own warm start; left
+    out with a note when the published data folder is absent."""
+    kw = dict(seed=0, label="x", strategies=("sync", "agenticcache"), delays=("recorded",), env_factors=False)
+    fid = F.compute_fidelity(corpus, artifact=artifact, **kw)
+    a = fid.artifact
+    assert a is not None and a.select("benchmark", "model").rows() == list(CELLS)
+    for row in a.iter_rows(named=True):
+        b, m = row["benchmark"], row["model"]
+        eps = list(read_episodes(trace_paths(TRACES / b / m)))
+        r = cachesim.replay(eps, strategy="agenticcache", delay="recorded", seed=0,
+                            prefill=F.artifact_prefill(artifact, b), record_events=False)
+        assert row["artifact_hit_rate"] == r.totals["hit_rate"] and row["artifact_success"] == r.totals["success_rate"]
+        assert row["hit_rate"] == fid.strategies.filter((pl.col("benchmark") == b) & (pl.col("model") == m)
+                                                        & (pl.col("strategy") == "agenticcache"))["hit_rate"][0]
+    page = F.render(fid)
+    assert "A cross-check against real data" in page and "tdw-game/game_cache_data.json" in page
+    none = F.compute_fidelity(corpus, artifact=None, **kw)
+    assert none.artifact is None and "were not found" in F.render(none)
