@@ -24,16 +24,16 @@ import numpy as np
 import polars as pl
 
 from cachesim.argcheck import expect, expect_items
-from cachesim.delay import delay_config
+from cachesim.delay import DELAYS, delay_config
 from cachesim.engine import EngineConfig, JobResult, Lane, LaneSet, replay_episodes
 from cachesim.episode_data import EpisodeData
 from cachesim.errors import ConfigError
 from cachesim.metrics import Metrics, accuracy_over_steps
-from cachesim.policies import policy_config
+from cachesim.policies import POLICIES, policy_config
 from cachesim.pricing import PriceTable
 from cachesim.seeds import check_seed
 from cachesim.spec import config_json
-from cachesim.strategies import strategy_config
+from cachesim.strategies import STRATEGIES, strategy_config
 from cachesim.trace import Episode, episodes_of, trace_paths, without_training
 from cachesim.version import __version__
 from cachesim.warmstart import PrefillLike, WarmStart, resolve_warm_start
@@ -225,6 +225,33 @@ def _replay_many(eps: list[Episode], lanes: list[Lane], table: PriceTable, jit: 
     return [result_of(lane, rs, table) for lane, rs in zip(lanes, per_lane, strict=True)]
 
 
+_LANES: dict[tuple, tuple[Any, Lane]] = {}
+_LANES_MAX = 256
+
+
+def _lane_of(strategy: Any, s_cfg: Any, policy: Any, delay: Any, seed: Any, warm: WarmStart | None,
+             engine: EngineConfig | None, target_model: Any, record_events: Any) -> Lane:
+    """:func:`plan_lane` of ``replay()``'s arguments, the same Lane again for the same spec strings,
+    seed and warm start (while no plug-in registry changed): a user's repeated calls then resolve
+    their configuration, and the engine its lanes, once."""
+    simple = engine is None and all(x is None or type(x) in (str, int, bool)
+                                    for x in (strategy, policy, delay, seed, target_model, record_events))
+    key = None
+    if simple:
+        key = (strategy, policy, delay, seed, id(warm), target_model, record_events, STRATEGIES.version,
+               POLICIES.version, DELAYS.version)
+        hit = _LANES.get(key)
+        if hit is not None and hit[0] is warm:
+            return hit[1]
+    lane = plan_lane(s_cfg, policy, delay, seed, warm=warm, engine=engine, target_model=target_model,
+                     record_events=record_events)
+    if key is not None:
+        if len(_LANES) >= _LANES_MAX:
+            _LANES.pop(next(iter(_LANES)))
+        _LANES[key] = (warm, lane)
+    return lane
+
+
 def replay(
     episodes: EpisodesLike,
     strategy: Any = "agenticcache",
@@ -257,8 +284,7 @@ def replay(
     if getattr(s_cfg, "uses_policy", False):
         p_cfg = policy_config(policy if policy is not None else s_cfg.default_policy)
         warm = resolve_warm_start(prefill, getattr(p_cfg, "order", 2))
-    lane = plan_lane(s_cfg, policy, delay, seed, warm=warm, engine=engine, target_model=target_model,
-                     record_events=record_events)
+    lane = _lane_of(strategy, s_cfg, policy, delay, seed, warm, engine, target_model, record_events)
     expect("prices", prices, (PriceTable, type(None)), "a PriceTable or None")
     expect("jit", jit, (bool, type(None)), "True, False or None")
     return _replay_many(eps, [lane], prices or PriceTable.default(), jit)[0]

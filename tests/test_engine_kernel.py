@@ -200,3 +200,30 @@ def test_only_modules_that_declare_it_compile_without_reference_counting() -> No
     assert link.refcounted(loop.new_job) and link.refcounted(loop.run_lanes)
     assert link.refcounted(sync.alloc) and not link.refcounted(agenticcache.on_answer)
     assert link.refcounted(test_policies.size)
+
+
+def test_repeated_replay_calls_resolve_their_lane_once(corpus: tuple[list, list]) -> None:
+    """``replay()`` with the same spec strings, seed and training episodes plans the same Lane again,
+    and the engine finds its LaneSet by identity; another seed, another warm start or a change to
+    a plug-in registry plans a new one. The results stay those of a fresh call."""
+    from cachesim.engine import LaneSet
+    from cachesim.replay import _LANES
+    from cachesim.strategies import STRATEGIES
+
+    evals, train = corpus
+    first = replay(evals, strategy="agenticcache", delay="lognormal", seed=3, prefill=train)
+    n = len(_LANES)
+    again = replay(evals, strategy="agenticcache", delay="lognormal", seed=3, prefill=train)
+    assert len(_LANES) == n and again.totals == first.totals
+    lane = next(v[1] for k, v in _LANES.items() if k[:4] == ("agenticcache", None, "lognormal", 3))
+    assert LaneSet.of([lane]) is LaneSet.of([lane])
+    replay(evals, strategy="agenticcache", delay="lognormal", seed=4, prefill=train)
+    assert len(_LANES) == n + 1
+    replay(evals, strategy="agenticcache", delay="lognormal", seed=3, prefill=train[:1])
+    assert len(_LANES) == n + 2
+    STRATEGIES.version += 1
+    try:
+        fresh = replay(evals, strategy="agenticcache", delay="lognormal", seed=3, prefill=train)
+    finally:
+        STRATEGIES.version -= 1
+    assert len(_LANES) == n + 3 and fresh.totals == first.totals

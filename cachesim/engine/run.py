@@ -266,6 +266,10 @@ def _canonical(key: _PlanKey) -> _PlanKey:
 
 _LANESETS: dict[_PlanKey, LaneSet] = {}
 _LANESETS_MAX = 64
+_LANESETS_BY_ID: dict[tuple, tuple[list[Lane], LaneSet]] = {}
+"""The lane sets of the very Lane objects given before (frozen values: the same objects, the same
+lanes), found without hashing their configs; each entry keeps its lanes alive, so no id is reused
+while it stands."""
 
 
 class LaneSet:
@@ -304,12 +308,19 @@ class LaneSet:
         """``LaneSet(lanes, jit=jit)``, or the one built before for the same lanes (a user's
         repeated ``replay()`` calls resolve their lanes once)."""
         use_jit = jit if jit is not None else not jit_disabled()
+        ids = (use_jit, *map(id, lanes))
+        seen = _LANESETS_BY_ID.get(ids)
+        if seen is not None and len(seen[0]) == len(lanes) and all(x is y for x, y in zip(seen[0], lanes, strict=True)):
+            return seen[1]
         key = _PlanKey(("plan", use_jit, tuple(_lane_key(ln) for ln in lanes)))
         hit = _LANESETS.get(key)
         if hit is None:
             if len(_LANESETS) >= _LANESETS_MAX:
                 _LANESETS.pop(next(iter(_LANESETS)))
             hit = _LANESETS[key] = cls(lanes, jit=use_jit)
+        if len(_LANESETS_BY_ID) >= _LANESETS_MAX:
+            _LANESETS_BY_ID.pop(next(iter(_LANESETS_BY_ID)))
+        _LANESETS_BY_ID[ids] = (list(lanes), hit)
         return hit
 
     def __len__(self) -> int:
