@@ -24,6 +24,7 @@ import numpy as np
 import polars as pl
 
 from cachesim.argcheck import expect, expect_items
+from cachesim.bounded import remember
 from cachesim.delay import DELAYS, delay_config
 from cachesim.engine import EngineConfig, JobResult, Lane, LaneSet, replay_episodes
 from cachesim.episode_data import EpisodeData
@@ -246,9 +247,7 @@ def _lane_of(strategy: Any, s_cfg: Any, policy: Any, delay: Any, seed: Any, warm
     lane = plan_lane(s_cfg, policy, delay, seed, warm=warm, engine=engine, target_model=target_model,
                      record_events=record_events)
     if key is not None:
-        if len(_LANES) >= _LANES_MAX:
-            _LANES.pop(next(iter(_LANES)))
-        _LANES[key] = (warm, lane)
+        remember(_LANES, key, (warm, lane), _LANES_MAX)
     return lane
 
 

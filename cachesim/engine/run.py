@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from cachesim.bounded import memo, remember
 from cachesim.draws import draw_buffers
 from cachesim.engine import layout as L
 from cachesim.engine.link import jit_disabled, kernel, list_functions
@@ -88,10 +89,9 @@ def draws(seed: int, episode_id: str, n: int) -> tuple[np.ndarray, np.ndarray]:
     hit = _DRAWS.get(key)
     if hit is not None and hit[0].shape[1] >= n:
         return hit
-    if len(_DRAWS) >= _DRAWS_MAX:
-        _DRAWS.pop(next(iter(_DRAWS)))
-    out = _DRAWS[key] = draw_buffers(seed, episode_id, n)
-    return out
+    if hit is not None:
+        del _DRAWS[key]
+    return remember(_DRAWS, key, draw_buffers(seed, episode_id, n), _DRAWS_MAX)
 
 
 def _structural(cfg: Any) -> Any:
@@ -161,21 +161,11 @@ _CANON_MAX = 65536
 def canonical_strategy(cfg: Any) -> Any:
     """``cfg`` after its strategy module's optional ``canonical`` (a knob that has no effect under
     the others set to its default): two configurations equal after it replay the same."""
-    try:
-        hit = _CANON.get(cfg)
-    except TypeError:
-        hit = None
-    if hit is not None:
-        return hit
-    canon = getattr(_module(cfg, "strategy"), "canonical", None)
-    out = cfg if canon is None else canon(cfg)
-    try:
-        if len(_CANON) >= _CANON_MAX:
-            _CANON.pop(next(iter(_CANON)))
-        _CANON[cfg] = out
-    except TypeError:
-        pass
-    return out
+    def make() -> Any:
+        canon = getattr(_module(cfg, "strategy"), "canonical", None)
+        return cfg if canon is None else canon(cfg)
+
+    return memo(_CANON, cfg, make, _CANON_MAX)
 
 
 def _replays_as(lane: Lane) -> tuple:
@@ -210,16 +200,8 @@ _STATICS_MAX = 65536
 
 
 def _static(lane: Lane, use_jit: bool) -> _Static:
-    key = (lane.strategy, lane.policy, lane.delay, use_jit)
-    try:
-        hit = _STATICS.get(key)
-    except TypeError:
-        return _resolve_static(lane, use_jit)
-    if hit is None:
-        if len(_STATICS) >= _STATICS_MAX:
-            _STATICS.pop(next(iter(_STATICS)))
-        hit = _STATICS[key] = _resolve_static(lane, use_jit)
-    return hit
+    return memo(_STATICS, (lane.strategy, lane.policy, lane.delay, use_jit), lambda: _resolve_static(lane, use_jit),
+                _STATICS_MAX)
 
 
 def _resolve_static(lane: Lane, use_jit: bool) -> _Static:
@@ -256,12 +238,7 @@ _KEYS_MAX = 1024
 def _canonical(key: _PlanKey) -> _PlanKey:
     """The one key object equal to ``key``: an episode's prepared calls are then found by
     identity, without comparing every lane's configs again on each episode."""
-    hit = _KEYS.get(key)
-    if hit is None:
-        if len(_KEYS) >= _KEYS_MAX:
-            _KEYS.pop(next(iter(_KEYS)))
-        hit = _KEYS[key] = key
-    return hit
+    return memo(_KEYS, key, lambda: key, _KEYS_MAX)
 
 
 _LANESETS: dict[_PlanKey, LaneSet] = {}
@@ -313,14 +290,8 @@ class LaneSet:
         if seen is not None and len(seen[0]) == len(lanes) and all(x is y for x, y in zip(seen[0], lanes, strict=True)):
             return seen[1]
         key = _PlanKey(("plan", use_jit, tuple(_lane_key(ln) for ln in lanes)))
-        hit = _LANESETS.get(key)
-        if hit is None:
-            if len(_LANESETS) >= _LANESETS_MAX:
-                _LANESETS.pop(next(iter(_LANESETS)))
-            hit = _LANESETS[key] = cls(lanes, jit=use_jit)
-        if len(_LANESETS_BY_ID) >= _LANESETS_MAX:
-            _LANESETS_BY_ID.pop(next(iter(_LANESETS_BY_ID)))
-        _LANESETS_BY_ID[ids] = (list(lanes), hit)
+        hit = memo(_LANESETS, key, lambda: cls(lanes, jit=use_jit), _LANESETS_MAX)
+        remember(_LANESETS_BY_ID, ids, (list(lanes), hit), _LANESETS_MAX)
         return hit
 
     def __len__(self) -> int:
@@ -370,21 +341,15 @@ def replay_episodes(datas: Sequence[EpisodeData], lanes: Sequence[Lane] | LaneSe
     kept = datas[0]._views.setdefault("batches", {})
     hit = kept.get(key)
     if hit is None or hit.stale():
-        if len(kept) >= _PLANS_KEPT:
-            kept.pop(next(iter(kept)))
-        hit = kept[key] = _Batch([_calls(d, ls) for d in datas])
+        kept.pop(key, None)
+        hit = remember(kept, key, _Batch([_calls(d, ls) for d in datas]), _PLANS_KEPT)
     return hit.run(len(ls))
 
 
 def _calls(data: EpisodeData, ls: LaneSet) -> list[_Call]:
     """The prepared kernel calls of ``data`` for lane set ``ls`` (kept with the episode)."""
-    plans = data._views.setdefault("plans", {})
-    calls = plans.get(ls.key)
-    if calls is None:
-        if len(plans) >= _PLANS_KEPT:
-            plans.pop(next(iter(plans)))
-        calls = plans[ls.key] = [_prepare(data, ls, g) for g in _groups(data, ls)]
-    return calls
+    return memo(data._views.setdefault("plans", {}), ls.key, lambda: [_prepare(data, ls, g) for g in _groups(data, ls)],
+                _PLANS_KEPT)
 
 
 def _groups(data: EpisodeData, ls: LaneSet) -> list[_Group]:

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from cachesim.bounded import memo, remember
 from cachesim.engine import EngineConfig, LaneSet, replay_episodes
 from cachesim.errors import TraceError
 from cachesim.llm_models import ModelPreset, register_model
@@ -177,14 +178,8 @@ def _same_warm(warm: WarmStart | None) -> WarmStart | None:
     if seen is not None and seen[0] is warm:
         return seen[1]
     key = pickle.dumps(warm, protocol=pickle.HIGHEST_PROTOCOL)
-    hit = _WARMS.get(key)
-    if hit is None:
-        if len(_WARMS) >= _WARMS_KEPT:
-            _WARMS.pop(next(iter(_WARMS)))
-        hit = _WARMS[key] = warm
-    if len(_SEEN) >= _WARMS_KEPT:
-        _SEEN.pop(next(iter(_SEEN)))
-    _SEEN[id(warm)] = (warm, hit)
+    hit = memo(_WARMS, key, lambda: warm, _WARMS_KEPT)
+    remember(_SEEN, id(warm), (warm, hit), _WARMS_KEPT)
     return hit
 
 
