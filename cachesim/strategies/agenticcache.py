@@ -239,11 +239,12 @@ ORACLE_Q = 3
 instruction and its chain of rows ``[lo, hi)``."""
 UNBOUNDED = 1 << 40
 
-CacheData = namedtuple("CacheData", ["next_oracle", "first"])
+CacheData = namedtuple("CacheData", ["next_oracle", "types"])
 """``next_oracle[row]``: the agent's first decision at or after ``row`` with an oracle call (its
-``row_end`` if none); ``first[0]``: the plan type id of the ``first`` knob, or -1; ``first[1]``:
-the bit mask of the ``fast_types`` knob's plan types; ``first[2]``: that of ``raise_types``;
-``first[3]``: that of ``wait_types``."""
+``row_end`` if none); ``types[T_FIRST]``: the plan type id of the ``first`` knob, or -1;
+``types[T_FAST]``, ``types[T_RAISE]``, ``types[T_WAIT]``: the bit masks of the plan types of
+``fast_types``, ``raise_types`` and ``wait_types``."""
+T_FIRST, T_FAST, T_RAISE, T_WAIT = range(4)
 FIRST_BY_LOOP: dict[str, tuple[str, ...]] = {"coela": ("put into container",)}
 """The ``first`` plan types of each loop model that has some, the first of them the trace has: CoELA's
 "put first" (``MECHANICS.md`` 1.5, ``access()``)."""
@@ -562,7 +563,7 @@ def on_decision(j, a):
             return
     ss.s[a, X_SUPPRESS] = 0
     ex = ss.s[a, X_TRIED] if (j.ski[K_EXCLUDE] and ss.s[a, X_TRIED_ROW] == r) else 0
-    t = j.sd.first[0]
+    t = j.sd.types[T_FIRST]
     if t >= 0 and _executable(j, r, t) and not (ex >> t) & 1:
         log_decision(j, a, K_RIGHT if serves(j, a, t) >= 0 else K_WRONG, t)
         _run(j, a, ctx, t)
@@ -574,11 +575,11 @@ def on_decision(j, a):
     if ss.m[M_FAST] == FAST_RATE1:
         rank |= RELAX_FAST_RATE1
     relax = RELAX_NO_RANGES if ss.m[M_RANGES] == RANGES_IGNORE else 0
-    fast = j.sd.first[1]
+    fast = j.sd.types[T_FAST]
     t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, relax | rank, fast)
     if t == -1 and ss.m[M_FALLBACK] and relax == 0:
         t = P_predict(j.ps, j.pd, j.pki, j.pkf, j.dr, a, ctx, r, ex, RELAX_REPEAT | rank, fast)
-    if t != -1 and (j.sd.first[3] >> t) & 1:
+    if t != -1 and (j.sd.types[T_WAIT] >> t) & 1:
         t = -1
     if t != -1:
         log_decision(j, a, K_RIGHT if serves(j, a, t) >= 0 else K_WRONG, t)
@@ -709,7 +710,7 @@ def on_answer(j, q):
 
 def _added(j, t):
     """What an answer of plan type ``t`` adds to its transition's count (``raise_types``)."""
-    return RAISE if (j.sd.first[2] >> t) & 1 else 1
+    return RAISE if (j.sd.types[T_RAISE] >> t) & 1 else 1
 
 
 def _all_wait(j, a, forced):
