@@ -207,15 +207,13 @@ class ReadableNgramCache:
             if self.cfg.candidates == "cache" and count_cand:
                 self.ncand[c][e.next] += 1
             total += e.count
-            if is_fast and not best_fast:
-                best, best_score, best_count, best_fast, ties = e, s, e.count, True, 1
-            elif is_fast == best_fast:
-                if s > best_score or (s == best_score and e.count > best_count):
-                    best, best_score, best_count, ties = e, s, e.count, 1
-                elif s == best_score and e.count == best_count:
-                    ties += 1
-                    if self.uniform() * ties < 1.0:
-                        best = e
+            if (is_fast and not best_fast) or (is_fast == best_fast and (
+                    s > best_score or (s == best_score and e.count > best_count))):
+                best, best_score, best_count, best_fast, ties = e, s, e.count, is_fast, 1
+            elif is_fast == best_fast and s == best_score and e.count == best_count:
+                ties += 1
+                if self.uniform() * ties < 1.0:
+                    best = e
         if best is not None and not best_fast and self.cfg.min_share and best.count < self.cfg.min_share * total:
             best = None
         if self.cfg.candidates == "available" and count_cand:

@@ -445,22 +445,16 @@ def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax, fast):
                         ncand[c, t] = k + 1
                     total += cnt
                     f = ((fast >> t) & 1) == 1 or (rate1 != 0 and k > 0 and nc >= k)
-                    if f and not bf:
+                    if (f and not bf) or (f == bf and (sc > bs or (sc == bs and cnt > bc))):
                         best = e
                         bs = sc
                         bc = cnt
-                        bf = True
+                        bf = f
                         ties = 1
-                    elif f == bf:
-                        if sc > bs or (sc == bs and cnt > bc):
+                    elif f == bf and sc == bs and cnt == bc:
+                        ties += 1
+                        if uniform(dr, S_POLICY) * ties < 1.0:
                             best = e
-                            bs = sc
-                            bc = cnt
-                            ties = 1
-                        elif sc == bs and cnt == bc:
-                            ties += 1
-                            if uniform(dr, S_POLICY) * ties < 1.0:
-                                best = e
             e = ei[e, E_LINK]
         if best != -1 and not bf and min_share != 0.0 and ei[best, E_COUNT] < min_share * total:
             best = -1
