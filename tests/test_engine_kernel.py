@@ -227,3 +227,47 @@ def test_repeated_replay_calls_resolve_their_lane_once(corpus: tuple[list, list]
     finally:
         STRATEGIES.version -= 1
     assert len(_LANES) == n + 3 and fresh.totals == first.totals
+
+
+_UNMUTED = """
+import json, sys
+from pathlib import Path
+import cachesim.strategies.agenticcache as ac
+ac.mute_ticks = lambda j, a, period: None
+from cachesim.replay import replay
+from cachesim.trace import read_episodes
+traces, out, spec, delay = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3], sys.argv[4]
+evals = []
+for b in ("tdw-mat", "tdw-cook", "tdw-game", "behavior-1k"):
+    evals.extend(list(read_episodes(traces / b / "gpt-5-mini"))[:2])
+train = list(read_episodes(traces / "tdw-mat" / "gpt-5-mini" / "train"))
+r = replay(evals, strategy=spec, delay=delay, seed=5, prefill=train, jit=False)
+(out / "totals.json").write_text(json.dumps(r.totals, sort_keys=True, default=str))
+r.events.write_parquet(out / "events.parquet")
+r.plans.write_parquet(out / "plans.parquet")
+"""
+
+
+@pytest.mark.parametrize(("spec", "delay"), [
+    ("agenticcache:loop=textbook", "lognormal"),
+    ("agenticcache:loop=textbook,query_period=2", "recorded"),
+    ("agenticcache:loop=textbook,confirm_suppression=false,correction_suppression=false,period_factor=0.3", "lognormal"),
+    ("agenticcache:loop=combo,updater=periodic,period_factor=0.5", "queue:base=recorded,slots=1"),
+    ("agenticcache:loop=coherent,updater=periodic,query_period=1", "lognormal"),
+])
+def test_muted_ticks_pass_as_if_each_had_come(corpus: tuple[list, list], tmp_path: Path, spec: str, delay: str) -> None:
+    """The periodic updater mutes its ticks while they can do nothing, and the engine passes them
+    without calling it, several at once: the results are exactly those of calling it at every
+    tick (plain Python, ``mute_ticks`` disabled, in a fresh process)."""
+    import json
+    import subprocess
+    import sys
+
+    import polars as pl
+
+    evals, train = corpus
+    fast = replay(evals, strategy=spec, delay=delay, seed=5, prefill=train)
+    subprocess.run([sys.executable, "-c", _UNMUTED, str(TRACES), str(tmp_path), spec, delay], check=True)
+    assert json.dumps(fast.totals, sort_keys=True, default=str) == (tmp_path / "totals.json").read_text()
+    assert fast.events.equals(pl.read_parquet(tmp_path / "events.parquet"))
+    assert fast.plans.equals(pl.read_parquet(tmp_path / "plans.parquet"))

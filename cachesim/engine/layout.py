@@ -68,6 +68,8 @@ class S(IntEnum):
     """The step budget (the episode's, unless the strategy's ``begin`` sets another)."""
     STOP = 22
     """Set by a strategy (``loop.stop``): the episode ends at the current step, as by its budget."""
+    TICK_A = 23
+    """The agent whose tick comes first (-1: none)."""
 
 
 N_S = len(S)
@@ -92,6 +94,10 @@ class A(IntEnum):
     PROW = 13
     """The reference decision the running plan serves (``PRIGHT``); the pending one unless the
     plan serves a later decision out of order (``E.REORDER``)."""
+    TICK = 14
+    """The step of the agent's next tick (``loop.tick``), -1: none."""
+    TICK_MUTE = 15
+    """0, or the period of the agent's ticks while they do nothing (``loop.mute_ticks``)."""
 
 
 N_A = len(A)

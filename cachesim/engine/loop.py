@@ -15,7 +15,9 @@ environment runs, step ``s`` begins at wall time ``anchor_t + (s - anchor_s) * s
 Events. Step events ``(step, prio, seq, agent, kind, tag)`` (a plan or an idle period ends, a
 strategy timer) and wall events ``(time_us, seq, query)`` (an LLM answer arrives). The next event
 is the earlier of the two in wall time; at equal times answers come first. ``seq`` is one
-per-job counter, so no two events tie.
+per-job counter, so no two events tie. Besides the queue, each agent has at most one *tick*
+(:func:`tick`, a periodic strategy's clock): a step event after every other of its step, ticks of
+one step in agent order. A tick its strategy muted passes without a call (:func:`mute_ticks`).
 
 A job is one episode replayed under one configuration (a lane); :func:`run_lanes` replays one
 episode for many lanes, each exactly as if it were replayed alone.
@@ -174,6 +176,7 @@ def log_plan(j, a, start, end, why):
 def _start_plan(j, a, t, right, duration, row):
     s = step_now(j)
     j.A[a, A.PTYPE] = t
+    j.A[a, A.TICK_MUTE] = 0
     j.A[a, A.PRIGHT] = right
     j.A[a, A.PROW] = row
     j.A[a, A.PSTART] = s
@@ -257,6 +260,7 @@ def run_served(j, a, row):
         if not j.RD[k]:
             j.C[a, C.SKIPPED] += 1
     j.A[a, A.PENDING] = row
+    j.A[a, A.TICK_MUTE] = 0
     run_reference(j, a)
 
 
@@ -265,6 +269,7 @@ def block(j, a, q):
         fail(j, E_ALREADY_BLOCKED, a)
         return
     j.A[a, A.STATUS] = BLOCKED
+    j.A[a, A.TICK_MUTE] = 0
     j.S[S.N_ACTIVE] -= 1
     if j.Q[q, Q.BLOCKING] == WAIT_WORLD:
         j.S[S.N_BLOCKED] += 1
@@ -401,6 +406,7 @@ def interrupt(j, a):
     j.C[a, C.WRONG_STEPS] += ran
     log_plan(j, a, j.A[a, A.PSTART], s, END_INTERRUPTED)
     j.A[a, A.PTYPE] = -1
+    j.A[a, A.TICK_MUTE] = 0
     j.C[a, C.REPLACED] += 1
     return ran
 
@@ -435,6 +441,7 @@ def park(j, a):
         fail(j, E_ALREADY_BLOCKED, a)
         return
     j.A[a, A.STATUS] = BLOCKED
+    j.A[a, A.TICK_MUTE] = 0
     j.S[S.N_ACTIVE] -= 1
     j.A[a, A.BLOCK_US] = j.S[S.NOW]
     j.A[a, A.BLOCK_Q] = -1
@@ -448,6 +455,7 @@ def unblock(j, a):
         j.S[S.N_BLOCKED] -= 1
     j.A[a, A.BLOCK_Q] = -1
     j.A[a, A.STATUS] = ACTIVE
+    j.A[a, A.TICK_MUTE] = 0
     j.S[S.N_ACTIVE] += 1
     w = j.S[S.NOW] - j.A[a, A.BLOCK_US]
     j.C[a, C.WAIT_US] += w
@@ -481,6 +489,85 @@ def stop(j):
 def timer(j, a, step, tag):
     """Call the strategy's ``on_timer(a, tag)`` at step boundary ``step``."""
     push_step(j, step, 2, a, TIMER, tag)
+
+
+def _first_tick(j):
+    best = -1
+    for a in range(j.A.shape[0]):
+        t = j.A[a, A.TICK]
+        if t != -1 and (best == -1 or t < j.A[best, A.TICK]):
+            best = a
+    j.S[S.TICK_A] = best
+
+
+def tick(j, a, step):
+    """Call the strategy's ``on_timer(a, 0)`` at step boundary ``step``, as agent ``a``'s *tick*
+    (in place of the one it had): ticks come after every other event of their step, and ticks
+    of one step in the order of their agents. They are kept beside the event queue, one per
+    agent, so a strategy that ticks at a fixed period pays no queue operation for them."""
+    j.A[a, A.TICK] = step
+    j.A[a, A.TICK_MUTE] = 0
+    _first_tick(j)
+
+
+def mute_ticks(j, a, period):
+    """Until ``unmute_ticks`` or ``tick``, or until the engine changes agent ``a``'s state (a plan
+    starts or ends, its pending decision moves, it blocks, unblocks or finishes), ``a``'s ticks do
+    nothing: each passes as if its ``on_timer`` had only scheduled the next one ``period`` steps
+    on (the loop passes those that come before any other event at once). For a strategy whose
+    tick, given that state, does nothing until it says otherwise."""
+    j.A[a, A.TICK_MUTE] = period
+
+
+def unmute_ticks(j, a):
+    j.A[a, A.TICK_MUTE] = 0
+
+
+def _pass_tick(j, a, budget):
+    """Agent ``a``'s tick has come (at ``S[NOW]``). A muted tick passes, and with it every muted
+    tick, of any agent, that comes before the next other event (one in the queue, an answer, an
+    unmuted tick, the end of the budget)."""
+    s = j.S
+    p = j.A[a, A.TICK_MUTE]
+    if j.A[a, A.STATUS] == DONE or p == 0:
+        j.A[a, A.TICK] = -1
+        _first_tick(j)
+        if j.A[a, A.STATUS] != DONE:
+            S_on_timer(j, a, 0)
+        return
+    j.A[a, A.TICK] += p
+    if s[S.RUNNING]:
+        sps = j.ep.I[EP_SPS]
+        lim = budget
+        if s[S.HS_N] > 0 and j.HS[0, 0] - 1 < lim:
+            lim = j.HS[0, 0] - 1
+        if s[S.HW_N] > 0:
+            w = s[S.ANCHOR_S] + (j.HW[0, 0] - s[S.ANCHOR_T] - 1) // sps
+            if w < lim:
+                lim = w
+        n = j.A.shape[0]
+        last = -1
+        for b in range(n):
+            pb = j.A[b, A.TICK_MUTE]
+            tb = j.A[b, A.TICK]
+            if tb == -1 or pb == 0 or j.A[b, A.STATUS] == DONE:
+                continue
+            m = lim
+            for c in range(n):
+                u = j.A[c, A.TICK]
+                if c == b or u == -1 or (j.A[c, A.TICK_MUTE] != 0 and j.A[c, A.STATUS] != DONE):
+                    continue
+                bound = u if b < c else u - 1
+                if bound < m:
+                    m = bound
+            if tb <= m:
+                k = (m - tb) // pb
+                j.A[b, A.TICK] = tb + (k + 1) * pb
+                if tb + k * pb > last:
+                    last = tb + k * pb
+        if last != -1:
+            s[S.NOW] = s[S.ANCHOR_T] + (last - s[S.ANCHOR_S]) * sps
+    _first_tick(j)
 
 
 def log_decision(j, a, kind, predicted):
@@ -552,6 +639,7 @@ def finish_agent(j, a):
     elif j.A[a, A.STATUS] == BLOCKED and j.A[a, A.BLOCK_Q] >= 0 and j.Q[j.A[a, A.BLOCK_Q], Q.BLOCKING] == WAIT_WORLD:
         j.S[S.N_BLOCKED] -= 1
     j.A[a, A.STATUS] = DONE
+    j.A[a, A.TICK_MUTE] = 0
     j.S[S.N_DONE] += 1
     update_running(j)
 
@@ -575,6 +663,7 @@ def plan_end(j, a):
     end = j.A[a, A.PEND]
     log_plan(j, a, start, end, END_DONE)
     j.A[a, A.PTYPE] = -1
+    j.A[a, A.TICK_MUTE] = 0
     if right and j.A[a, A.PROW] != j.A[a, A.PENDING]:
         j.C[a, C.RIGHT_STEPS] += end - start
         j.RD[j.A[a, A.PROW]] = 1
@@ -588,6 +677,7 @@ def plan_end(j, a):
         while r < j.A[a, A.ROW_END] and j.RD[r]:
             r += 1
         j.A[a, A.PENDING] = r
+        j.A[a, A.TICK_MUTE] = 0
         S_on_plan_end(j, a, True)
         if r >= j.A[a, A.ROW_END]:
             finish_agent(j, a)
@@ -672,8 +762,11 @@ def run_job(j):
             return
         have_step = False
         t_step = 0
-        if s[S.RUNNING] and s[S.HS_N] > 0:
-            s_next = HS[0, 0]
+        ta = s[S.TICK_A]
+        from_tick = ta != -1 and (s[S.HS_N] == 0 or j.A[ta, A.TICK] < HS[0, 0])
+        scheduled = from_tick or s[S.HS_N] > 0
+        s_next = j.A[ta, A.TICK] if from_tick else (HS[0, 0] if s[S.HS_N] > 0 else 0)
+        if s[S.RUNNING] and scheduled:
             if s_next > budget:
                 t_budget = s[S.ANCHOR_T] + (budget - s[S.ANCHOR_S]) * sps
                 if s[S.HW_N] == 0 or HW[0, 0] > t_budget:
@@ -683,7 +776,7 @@ def run_job(j):
             else:
                 have_step = True
                 t_step = s[S.ANCHOR_T] + (s_next - s[S.ANCHOR_S]) * sps
-        elif s[S.HS_N] > 0 and HS[0, 0] <= s[S.PAUSED]:
+        elif scheduled and s_next <= s[S.PAUSED]:
             have_step = True
             t_step = s[S.NOW]
         if s[S.HW_N] > 0 and (not have_step or HW[0, 0] <= t_step):
@@ -698,12 +791,15 @@ def run_job(j):
             if not s[S.RUNNING] and s[S.HW_N] == 0:
                 fail(j, E_ALL_WAIT, 0)
                 return
-            if s[S.RUNNING] and s[S.HS_N] == 0:
+            if s[S.RUNNING] and not scheduled:
                 fail(j, E_NOTHING_SCHEDULED, 0)
                 return
             continue
-        pop(HS, s, S.HS_N, 3, ev)
         s[S.NOW] = t_step
+        if from_tick:
+            _pass_tick(j, ta, budget)
+            continue
+        pop(HS, s, S.HS_N, 3, ev)
         a = ev[3]
         kind = ev[4]
         tag = ev[5]
@@ -735,8 +831,10 @@ def new_job(ep, eki, hint, U, Z, sd, ski, skf, pd, pki, pkf, dki, dkf):
         ag[a, A.BLOCK_Q] = -1
         ag[a, A.CUR_KIND] = -1
         ag[a, A.LAST_EV] = -1
+        ag[a, A.TICK] = -1
     st[S.N_ACTIVE] = n_agents
     st[S.RUNNING] = 1
+    st[S.TICK_A] = -1
     st[S.BUDGET] = ep.I[EP_BUDGET]
     counters = np.zeros((n_agents, N_C), dtype=np.int64)
     hs = np.empty((hint[H.HEAP], 6), dtype=np.int64)

@@ -170,6 +170,7 @@ from cachesim.engine.loop import (
     idle,
     interrupt,
     log_decision,
+    mute_ticks,
     park,
     query,
     random_type,
@@ -178,8 +179,9 @@ from cachesim.engine.loop import (
     serves,
     step_now,
     stop,
-    timer,
+    tick,
     unblock,
+    unmute_ticks,
     wait_for,
     wake,
 )
@@ -454,7 +456,7 @@ def begin(j):
     p = _period(j)
     for a in range(j.A.shape[0]):
         j.ss.s[a, X_PERIOD] = p
-        timer(j, a, p, 0)
+        tick(j, a, p)
 
 
 def _executable(j, r, t):
@@ -464,6 +466,7 @@ def _executable(j, r, t):
 def _run(j, a, ctx, t):
     j.ss.s[a, X_CTX_USED] = ctx
     j.ss.s[a, X_CONFIRMED] = 0
+    unmute_ticks(j, a)
     r = j.A[a, A.PENDING]
     row = serves(j, a, t)
     keyed = not (j.sd.types[T_CONTEXT_SKIP] >> t) & 1
@@ -721,14 +724,16 @@ def _decide(j, a):
 
 
 def on_timer(j, a, tag):
-    timer(j, a, step_now(j) + j.ss.s[a, X_PERIOD], 0)
-    if j.A[a, A.STATUS] != ACTIVE or j.ss.s[a, X_INFLIGHT] != -1:
-        return
+    """The periodic updater's tick: a background query every ``period`` steps, unless one is in
+    flight or the agent is suppressed or not acting: then the ticks do nothing until its state
+    changes (an answer, a plan, a decision)."""
+    p = j.ss.s[a, X_PERIOD]
+    tick(j, a, step_now(j) + p)
     r = j.A[a, A.PENDING]
-    running = j.A[a, A.PTYPE]
-    if j.ski[K_CONFIRM_SUPP] and j.ss.s[a, X_CONFIRMED] and running != -1:
-        return
-    if j.ski[K_CORRECT_SUPP] and j.ss.s[a, X_CORRECTED_ROW] == r:
+    if (j.ss.s[a, X_INFLIGHT] != -1 or j.A[a, A.STATUS] != ACTIVE
+            or (j.ski[K_CONFIRM_SUPP] and j.ss.s[a, X_CONFIRMED] and j.A[a, A.PTYPE] != -1)
+            or (j.ski[K_CORRECT_SUPP] and j.ss.s[a, X_CORRECTED_ROW] == r)):
+        mute_ticks(j, a, p)
         return
     _background(j, a)
 
@@ -768,6 +773,7 @@ def on_answer(j, q):
     ans = j.Q[q, Q.ANSWER]
     updates = j.ski[K_UPDATES]
     waited = j.Q[q, Q.BLOCKING] != 0
+    unmute_ticks(j, a)
     if j.Q[q, Q.TAG] == BACKGROUND:
         ss.s[a, X_INFLIGHT] = -1
     if j.Q[q, Q.TAG] == MISS_Q or (waited and row == j.A[a, A.PENDING]):
