@@ -376,3 +376,20 @@ def test_combos_all_wait_sleep_holds_agents_whose_cache_chose_wait(tmp_path: Pat
         ("wait", 0, 1), ("x", 1, 2), ("wait", 0, 1), ("x", 1, 2)]
     off = replay(ep, strategy="agenticcache:loop=combo,idle_types=", delay="recorded", prefill=warm).totals
     assert off["steps"] > t["steps"]
+
+
+def test_an_all_wait_sleep_ends_when_its_last_query_answers_though_that_agent_left_it(tmp_path: Path) -> None:
+    # paper corpus, TDW-COOK gpt-5, episode 7 (cachesim synth, seed 0) with the periodic updater:
+    # both agents sleep in idle plans at step 37 while agent 0's query is in flight; agent 0's
+    # idle plan ends within the sleep, it goes on and finishes, and its answer, the sleep's last,
+    # arrives later. That answer must end the sleep of agent 1 (it stayed held, and the replay
+    # stopped: "every agent waits and no answer is in flight").
+    from cachesim.synth import get_profile
+    from cachesim.synth.generator import generate_episode
+
+    profile = get_profile("tdw-cook")
+    ep = generate_episode(profile, "gpt-5", 0, 7, tmp_path)
+    train = [generate_episode(profile, "gpt-5", 0, k, tmp_path / "train", "train") for k in range(2)]
+    r = replay(ep, strategy="agenticcache:updater=periodic,period_factor=0.7,retry_wrong=true", delay="recorded",
+               seed=3, prefill=train)
+    assert r.totals["episodes"] == 1 and r.totals["steps"] > 37

@@ -531,6 +531,15 @@ def _others_wait(j, a):
     return False
 
 
+def _holding(j):
+    """Whether an all-wait pause holds some agent. Its last query may be that of an agent whose
+    hold ended early (its idle plan ended in the pause, and it went on or finished)."""
+    for b in range(j.A.shape[0]):
+        if j.ss.s[b, X_HELD] or j.ss.s[b, X_IDLE_HELD]:
+            return True
+    return False
+
+
 def _release(j):
     """End an all-wait pause: the held agents decide after the all-wait step, the agents held in
     idle plans take it in them."""
@@ -814,6 +823,8 @@ def on_answer(j, q):
         if not _others_wait(j, a):
             _release(j)
         return
+    if _holding(j) and not _others_wait(j, a):
+        _release(j)
     if j.A[a, A.STATUS] == BLOCKED and j.A[a, A.BLOCK_Q] == -1 and not ss.s[a, X_HELD]:
         wake(j, a, 0)
         return
