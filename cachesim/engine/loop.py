@@ -176,7 +176,7 @@ def log_plan(j, a, start, end, why):
 def _start_plan(j, a, t, right, duration, row):
     s = step_now(j)
     j.A[a, A.PTYPE] = t
-    j.A[a, A.TICK_MUTE] = 0
+    unmute_ticks(j, a)
     j.A[a, A.PRIGHT] = right
     j.A[a, A.PROW] = row
     j.A[a, A.PSTART] = s
@@ -260,7 +260,6 @@ def run_served(j, a, row):
         if not j.RD[k]:
             j.C[a, C.SKIPPED] += 1
     j.A[a, A.PENDING] = row
-    j.A[a, A.TICK_MUTE] = 0
     run_reference(j, a)
 
 
@@ -269,7 +268,7 @@ def block(j, a, q):
         fail(j, E_ALREADY_BLOCKED, a)
         return
     j.A[a, A.STATUS] = BLOCKED
-    j.A[a, A.TICK_MUTE] = 0
+    unmute_ticks(j, a)
     j.S[S.N_ACTIVE] -= 1
     if j.Q[q, Q.BLOCKING] == WAIT_WORLD:
         j.S[S.N_BLOCKED] += 1
@@ -406,7 +405,7 @@ def interrupt(j, a):
     j.C[a, C.WRONG_STEPS] += ran
     log_plan(j, a, j.A[a, A.PSTART], s, END_INTERRUPTED)
     j.A[a, A.PTYPE] = -1
-    j.A[a, A.TICK_MUTE] = 0
+    unmute_ticks(j, a)
     j.C[a, C.REPLACED] += 1
     return ran
 
@@ -441,7 +440,7 @@ def park(j, a):
         fail(j, E_ALREADY_BLOCKED, a)
         return
     j.A[a, A.STATUS] = BLOCKED
-    j.A[a, A.TICK_MUTE] = 0
+    unmute_ticks(j, a)
     j.S[S.N_ACTIVE] -= 1
     j.A[a, A.BLOCK_US] = j.S[S.NOW]
     j.A[a, A.BLOCK_Q] = -1
@@ -455,7 +454,7 @@ def unblock(j, a):
         j.S[S.N_BLOCKED] -= 1
     j.A[a, A.BLOCK_Q] = -1
     j.A[a, A.STATUS] = ACTIVE
-    j.A[a, A.TICK_MUTE] = 0
+    unmute_ticks(j, a)
     j.S[S.N_ACTIVE] += 1
     w = j.S[S.NOW] - j.A[a, A.BLOCK_US]
     j.C[a, C.WAIT_US] += w
@@ -506,7 +505,7 @@ def tick(j, a, step):
     of one step in the order of their agents. They are kept beside the event queue, one per
     agent, so a strategy that ticks at a fixed period pays no queue operation for them."""
     j.A[a, A.TICK] = step
-    j.A[a, A.TICK_MUTE] = 0
+    unmute_ticks(j, a)
     _first_tick(j)
 
 
@@ -520,6 +519,7 @@ def mute_ticks(j, a, period):
 
 
 def unmute_ticks(j, a):
+    """Agent ``a``'s ticks call its strategy again."""
     j.A[a, A.TICK_MUTE] = 0
 
 
@@ -639,7 +639,7 @@ def finish_agent(j, a):
     elif j.A[a, A.STATUS] == BLOCKED and j.A[a, A.BLOCK_Q] >= 0 and j.Q[j.A[a, A.BLOCK_Q], Q.BLOCKING] == WAIT_WORLD:
         j.S[S.N_BLOCKED] -= 1
     j.A[a, A.STATUS] = DONE
-    j.A[a, A.TICK_MUTE] = 0
+    unmute_ticks(j, a)
     j.S[S.N_DONE] += 1
     update_running(j)
 
@@ -663,7 +663,7 @@ def plan_end(j, a):
     end = j.A[a, A.PEND]
     log_plan(j, a, start, end, END_DONE)
     j.A[a, A.PTYPE] = -1
-    j.A[a, A.TICK_MUTE] = 0
+    unmute_ticks(j, a)
     if right and j.A[a, A.PROW] != j.A[a, A.PENDING]:
         j.C[a, C.RIGHT_STEPS] += end - start
         j.RD[j.A[a, A.PROW]] = 1
@@ -677,7 +677,6 @@ def plan_end(j, a):
         while r < j.A[a, A.ROW_END] and j.RD[r]:
             r += 1
         j.A[a, A.PENDING] = r
-        j.A[a, A.TICK_MUTE] = 0
         S_on_plan_end(j, a, True)
         if r >= j.A[a, A.ROW_END]:
             finish_agent(j, a)
