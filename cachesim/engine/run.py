@@ -472,6 +472,9 @@ class _Call:
         errs = S[:, _ERR].tolist()
         n_ev = S[:, _N_EV].tolist()
         n_pl = S[:, _N_PL].tolist()
+        rows, counters = list(S), list(C)
+        logged = EV.shape[1] > 0 or PL.shape[1] > 0
+        no_ev, no_pl = EV[0, :0], PL[0, :0]
         again = []
         for k, i in enumerate(lanes):
             err = errs[k]
@@ -481,8 +484,8 @@ class _Call:
             if err != _E_OK:
                 raise CachesimError(f"episode {data.info.episode_id!r}: "
                                     + _ERRORS[err].format(v=int(S[k, L.S.ERRV])))
-            out[g.lanes[i]] = JobResult(data, S[k], C[k], EV[k, :n_ev[k]], PL[k, :n_pl[k]], g.models,
-                                        self.entry_bytes)
+            ev, pl = (EV[k, :n_ev[k]], PL[k, :n_pl[k]]) if logged else (no_ev, no_pl)
+            out[g.lanes[i]] = JobResult(data, rows[k], counters[k], ev, pl, g.models, self.entry_bytes)
         return again
 
     def retry(self, again: list[int], out: list[JobResult | None]) -> None:
