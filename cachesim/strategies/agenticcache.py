@@ -819,12 +819,11 @@ def on_answer(j, q):
             if req == REQ_ALTERNATE:
                 ss.s[a, X_SUPPRESS] = 1
             _apply(j, a, ans)
-    if ss.s[a, X_IDLE_HELD]:
-        if not _others_wait(j, a):
-            _release(j)
-        return
+    held = ss.s[a, X_IDLE_HELD]
     if _holding(j) and not _others_wait(j, a):
         _release(j)
+    if held:
+        return
     if j.A[a, A.STATUS] == BLOCKED and j.A[a, A.BLOCK_Q] == -1 and not ss.s[a, X_HELD]:
         wake(j, a, 0)
         return
