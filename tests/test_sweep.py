@@ -541,3 +541,59 @@ def test_conform_orders_and_fills_columns() -> None:
     assert wider["c"].to_list() == [None, None]
     with pytest.raises(ValueError, match="outside"):
         conform(rows, {"a": pl.String})
+
+
+class _Remote:
+    """An executor whose workers do not see the results folder (as a Ray cluster's): rows come back."""
+
+    name = "remote"
+    workers = 1
+
+    def map(self, tasks):
+        from cachesim.sweep.worker import run_task
+
+        for t in tasks:
+            assert t.sink is None
+            res = run_task(t)
+            assert res.staged is None
+            yield res
+
+    def close(self) -> None:
+        pass
+
+
+def test_parts_staged_by_workers_equal_rows_sent_back(corpus: Path, tmp_path: Path) -> None:
+    plan = plan_from_dict(doc(corpus))
+    staged = run_sweep(plan, tmp_path / "staged", workers=2, chunk=1)
+    sent = run_sweep(plan, tmp_path / "sent", executor=_Remote(), chunk=1)
+    assert_frame_equal(staged.results(), sent.results())
+    store = ResultStore(tmp_path / "staged")
+    assert len(store.parts()) == len(plan.trials)
+    assert not [p for p in (tmp_path / "staged").iterdir() if p.name.startswith(TMP_PREFIX)]
+    assert len({tuple(pl.read_parquet_schema(p).items()) for p in store.parts()}) == 1
+
+
+def test_a_staged_part_is_adopted_into_the_folder_schema(tmp_path: Path) -> None:
+    """A part staged before another brought a new column is rewritten with it; one of the folder's
+    schema is renamed into place; a staged part a stopped run left is removed by the next lock."""
+    from cachesim.sweep.store import STAGED_PREFIX, stage
+
+    store = ResultStore(tmp_path / "r")
+    store.lock()
+    store.reserve({"trial_id": pl.String, "x": pl.Int64})
+    sink = store.sink()
+    a, schema_a = stage(sink, pl.DataFrame({"trial_id": ["a"], "episode": [0], "x": [1], "y": [2.5]}))
+    b, schema_b = stage(sink, pl.DataFrame({"trial_id": ["b"], "episode": [0]}))
+    assert a.name.startswith(STAGED_PREFIX) and "y" not in schema_b and schema_b["x"] == pl.Int64
+    first = store.adopt(a, schema_a)
+    second = store.adopt(b, schema_b)
+    assert not a.exists() and not b.exists()
+    assert pl.read_parquet_schema(first) == pl.read_parquet_schema(second) == schema_a
+    got = store.read()
+    assert got.rows() == [("a", 0, 1, 2.5), ("b", 0, None, None)]
+    with pytest.raises(ValueError, match="not a part staged"):
+        store.adopt(tmp_path / "elsewhere.parquet", schema_a)
+    left, _ = stage(store.sink(), pl.DataFrame({"trial_id": ["c"], "episode": [0]}))
+    store.unlock()
+    ResultStore(tmp_path / "r").lock()
+    assert not left.exists() and len(ResultStore(tmp_path / "r").parts()) == 2

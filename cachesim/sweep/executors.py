@@ -37,6 +37,9 @@ EXECUTORS = ("local", "ray")
 class Executor(Protocol):
     name: str
     workers: int
+    shares_disk: bool
+    """Whether the tasks run where the results folder is (its workers then write their parts
+    there themselves); an executor without the attribute is taken not to."""
 
     def map(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
         """Run ``tasks``, yielding each result as it finishes; closing the iterator early
@@ -117,6 +120,7 @@ WATCH_S = 1.0
 
 class LocalExecutor:
     name = "local"
+    shares_disk = True
 
     def __init__(self, workers: int | None = None) -> None:
         self.workers = workers or cpu_count()
@@ -149,6 +153,7 @@ class LocalExecutor:
 
 class RayExecutor:
     name = "ray"
+    shares_disk = False
 
     def __init__(self, workers: int | None = None, address: str | None = None) -> None:
         try:

@@ -27,7 +27,7 @@ from cachesim.errors import ConfigError
 from cachesim.sweep.config import SweepPlan, Trial, load_sweep
 from cachesim.sweep.executors import Executor, cpu_count, make_executor, prestart
 from cachesim.sweep.progress import Progress
-from cachesim.sweep.store import ResultStore, unify_schemas
+from cachesim.sweep.store import PartSink, ResultStore, unify_schemas
 from cachesim.sweep.worker import (
     CACHE_FILE_BYTES,
     DTYPES,
@@ -108,14 +108,19 @@ def run_sweep(sweep: SweepPlan | str | os.PathLike[str], out: str | os.PathLike[
             n_workers = ex.workers
         else:
             n_workers = workers or (executor.workers if not isinstance(executor, str) else cpu_count())
-        tasks = make_tasks(plan, todo, n_workers, stream=stream if stream is not None else plan.stream, chunk=chunk)
+        sink = store.sink() if ex is not None and getattr(ex, "shares_disk", False) else None
+        tasks = make_tasks(plan, todo, n_workers, stream=stream if stream is not None else plan.stream, chunk=chunk,
+                           sink=sink)
         if progress and todo:
             bar = progress if isinstance(progress, Progress) else Progress(len(todo), skipped=skipped)
         if ex is not None:
             results = ex.map(tasks)
             try:
                 for res in results:
-                    store.write(res.rows)
+                    if res.staged is not None:
+                        store.adopt(res.staged, res.schema or {})
+                    else:
+                        store.write(res.rows)
                     ran += len(res.trial_ids)
                     decisions += res.decisions
                     if bar is not None:
@@ -148,8 +153,9 @@ def trial_schema(trials: list[Trial]) -> dict[str, pl.DataType]:
 
 
 def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bool | None = None,
-               chunk: int | None = None) -> list[Task]:
-    """Group ``trials`` into tasks, per corpus, in the plan's order."""
+               chunk: int | None = None, sink: PartSink | None = None) -> list[Task]:
+    """Group ``trials`` into tasks, per corpus, in the plan's order (``sink``: where their
+    workers write their rows, :class:`~cachesim.sweep.worker.Task`)."""
     by_corpus: dict[str, list[Trial]] = {}
     for t in trials:
         by_corpus.setdefault(t.corpus, []).append(t)
@@ -167,7 +173,7 @@ def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bo
         else:
             size = max(1, min(MAX_CHUNK, math.ceil(len(group) / (workers * TASKS_PER_WORKER))))
         for i in range(0, len(group), size):
-            tasks.append(Task(ref, tuple(_task(plan, t) for t in group[i:i + size]), plan.models))
+            tasks.append(Task(ref, tuple(_task(plan, t) for t in group[i:i + size]), plan.models, sink))
     return tasks
 
 

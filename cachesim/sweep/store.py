@@ -22,6 +22,7 @@ import fcntl
 import os
 import uuid
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,8 @@ from cachesim.errors import ConfigError
 PART_PREFIX = "part-"
 PART_SUFFIX = ".parquet"
 TMP_PREFIX = ".tmp-"
+STAGED_PREFIX = f"{TMP_PREFIX}{PART_PREFIX}staged-"
+"""Parts a worker wrote (:func:`stage`), until the run adopts them."""
 LOCK_NAME = ".lock"
 KEY_COLUMNS = ("trial_id", "episode")
 FRONT_COLUMNS = ("trial_id", "config_id", "corpus", "episode", "episode_id")
@@ -79,19 +82,54 @@ class ResultStore:
         """Add a part holding ``rows`` (complete trials) atomically, with the folder's schema
         (widened by any column ``rows`` or :meth:`reserve` brings, older parts rewritten to
         match); returns its path."""
+        target = self._target(rows.schema)
+        return self._write_part(self._next_name(), conform(rows, target))
+
+    def sink(self) -> PartSink:
+        """Where another process of this machine writes parts for this folder (:func:`stage`),
+        for :meth:`adopt` to add: the folder and the schema its parts have so far (with the
+        reserved columns)."""
+        self._start()
+        return PartSink(str(self.root), tuple(unify_schemas(self._schema or {}, self._reserved).items()))
+
+    def adopt(self, staged: str | os.PathLike[str], schema: Mapping[str, pl.DataType]) -> Path:
+        """Add the part :func:`stage` wrote (``schema``: its columns) as :meth:`write` would add
+        its rows: renamed into place when it has the folder's schema, rewritten to it otherwise."""
+        staged = Path(staged)
+        if staged.parent.resolve() != self.root.resolve() or not staged.name.startswith(STAGED_PREFIX):
+            raise ValueError(f"{staged}: not a part staged for {self.root}")
+        target = self._target(schema)
+        name = self._next_name()
+        if list(dict(schema).items()) == list(target.items()):
+            final = self.root / name
+            os.replace(staged, final)
+            return final
+        out = self._write_part(name, conform(_read_part(staged), target))
+        staged.unlink(missing_ok=True)
+        return out
+
+    def _start(self) -> None:
         self.root.mkdir(parents=True, exist_ok=True)
         if self._n is None:
             self._n = len(self.parts())
         if self._schema is None:
             self._schema = self.schema()
             self._align(self._schema)
-        target = ordered(unify_schemas(unify_schemas(self._schema, self._reserved), rows.schema))
+
+    def _target(self, schema: Mapping[str, pl.DataType]) -> dict[str, pl.DataType]:
+        """The folder's schema with ``schema``'s columns (older parts rewritten if it widens)."""
+        self._start()
+        assert self._schema is not None
+        target = ordered(unify_schemas(unify_schemas(self._schema, self._reserved), schema))
         if list(target.items()) != list(self._schema.items()):
             self._align(target)
             self._schema = target
+        return target
+
+    def _next_name(self) -> str:
+        assert self._n is not None
         self._n += 1
-        name = f"{PART_PREFIX}{self._n:08d}-{uuid.uuid4().hex[:12]}{PART_SUFFIX}"
-        return self._write_part(name, conform(rows, target))
+        return f"{PART_PREFIX}{self._n:08d}-{uuid.uuid4().hex[:12]}{PART_SUFFIX}"
 
     def _align(self, schema: dict[str, pl.DataType]) -> None:
         """Rewrite every part whose schema is not ``schema`` (each atomically, same name)."""
@@ -101,9 +139,7 @@ class ResultStore:
 
     def _write_part(self, name: str, rows: pl.DataFrame) -> Path:
         tmp = self.root / f"{TMP_PREFIX}{name}"
-        rows.write_parquet(tmp, compression="zstd", compression_level=1, statistics=True)
-        with open(tmp, "rb+") as f:      # on disk before it is renamed: a crash leaves it whole or absent
-            os.fsync(f.fileno())
+        _write_file(tmp, rows)
         final = self.root / name
         os.replace(tmp, final)
         return final
@@ -160,6 +196,32 @@ class ResultStore:
         if self._lock_fd is not None:
             os.close(self._lock_fd)
             self._lock_fd = None
+
+
+@dataclass(frozen=True)
+class PartSink:
+    """A results folder as a worker process sees it (:meth:`ResultStore.sink`)."""
+
+    folder: str
+    schema: tuple[tuple[str, pl.DataType], ...]
+
+
+def stage(sink: PartSink, rows: pl.DataFrame) -> tuple[Path, dict[str, pl.DataType]]:
+    """Write ``rows`` for :meth:`ResultStore.adopt`, in the folder's schema widened by their own
+    columns, under a temporary name of the folder (a run that stops before adopting it leaves
+    it to the next run's :meth:`ResultStore.lock`, which removes it): the part is then written
+    where its rows were computed instead of being sent to the process that holds the folder.
+    Returns the file and its schema."""
+    target = ordered(unify_schemas(dict(sink.schema), rows.schema))
+    path = Path(sink.folder) / f"{STAGED_PREFIX}{uuid.uuid4().hex}{PART_SUFFIX}"
+    _write_file(path, conform(rows, target))
+    return path, target
+
+
+def _write_file(path: Path, rows: pl.DataFrame) -> None:
+    rows.write_parquet(path, compression="zstd", compression_level=1, statistics=True)
+    with open(path, "rb+") as f:      # on disk before it is renamed: a crash leaves it whole or absent
+        os.fsync(f.fileno())
 
 
 def column_order(names: Iterable[str]) -> list[str]:

@@ -29,6 +29,7 @@ from cachesim.metrics import Metrics
 from cachesim.policies import WarmStart
 from cachesim.pricing import PriceTable
 from cachesim.replay import episode_data, plan_lane
+from cachesim.sweep.store import PartSink, stage
 from cachesim.trace import Episode
 from cachesim.trace.reader import episodes_from_contents
 from cachesim.trace.records import Contents, read_contents, read_trace_bytes
@@ -82,18 +83,24 @@ class Task:
     corpus: CorpusRef
     trials: tuple[TrialTask, ...]
     models: tuple[ModelPreset, ...] = ()
+    sink: PartSink | None = None
+    """Where the worker writes the rows itself (:func:`cachesim.sweep.store.stage`), when it
+    shares the results folder's disk; None: they are sent back."""
 
 
 @dataclass(frozen=True)
 class TaskResult:
-    """The rows of a task's trials (one per trial x episode), the decisions replayed, the
-    episodes this task decoded (0 when the worker had them) and the worker's process id."""
+    """The rows of a task's trials (one per trial x episode; empty when the worker staged them
+    as ``staged``, a part of schema ``schema``), the decisions replayed, the episodes this task
+    decoded (0 when the worker had them) and the worker's process id."""
 
     trial_ids: tuple[str, ...]
     rows: pl.DataFrame
     decisions: int
     decoded: int
     pid: int
+    staged: str | None = None
+    schema: dict[str, pl.DataType] | None = None
 
 
 class EpisodeCache:
@@ -159,7 +166,11 @@ def run_task(task: Task) -> TaskResult:
         return TaskResult(tuple(t.id for t in task.trials), pl.DataFrame(), 0, decoded, os.getpid())
     frame = frames[0] if len(frames) == 1 else pl.concat(frames).gather(_trial_major(sizes, len(lanes)))
     rows = _with_trial_columns(frame, task.trials, offset)
-    return TaskResult(tuple(t.id for t in task.trials), rows, int(frame["decisions"].sum()), decoded, os.getpid())
+    ids, n_dec = tuple(t.id for t in task.trials), int(frame["decisions"].sum())
+    if task.sink is not None:
+        path, schema = stage(task.sink, rows)
+        return TaskResult(ids, pl.DataFrame(), n_dec, decoded, os.getpid(), str(path), schema)
+    return TaskResult(ids, rows, n_dec, decoded, os.getpid())
 
 
 _WARMS: dict[bytes, WarmStart] = {}
