@@ -597,3 +597,34 @@ def test_a_staged_part_is_adopted_into_the_folder_schema(tmp_path: Path) -> None
     store.unlock()
     ResultStore(tmp_path / "r").lock()
     assert not left.exists() and len(ResultStore(tmp_path / "r").parts()) == 2
+
+
+def test_a_worker_keeps_its_decoded_corpora_out_of_the_collector_until_it_drops_one(corpus: Path, tmp_path: Path) -> None:
+    import dataclasses
+    import gc
+    import weakref
+
+    from cachesim.engine import replay_episodes
+    from cachesim.replay import episode_data, plan_lane
+    from cachesim.sweep.run import make_tasks
+    from cachesim.sweep.worker import EpisodeCache
+
+    plan = plan_from_dict(doc(corpus))
+    ref = make_tasks(plan, plan.trials, 1)[0].corpus
+    cache = EpisodeCache(budget_bytes=0)
+    try:
+        eps, n = cache.get(ref)
+        assert n == len(eps) > 0 and gc.get_freeze_count() > 0
+        datas = [episode_data(e) for e in eps]
+        replay_episodes(datas, [plan_lane("sync", None, "recorded", 0)])
+        kept = weakref.ref(datas[0])
+        del eps, datas
+        other = dataclasses.replace(ref, fingerprint=ref.fingerprint + "-other")
+        cache.get(other)
+        assert list(cache.items) == [other.fingerprint]
+        gc.collect()
+        assert kept() is None, "a dropped corpus (its prepared calls refer back to it) was frozen again"
+        cache.clear()
+        assert gc.get_freeze_count() == 0
+    finally:
+        gc.unfreeze()

@@ -10,6 +10,7 @@ own generators (:func:`cachesim.replay.replay`), and ``episode`` is its position
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import os
 import pickle
@@ -104,7 +105,12 @@ class TaskResult:
 
 
 class EpisodeCache:
-    """Decoded corpora of this process, least recently used dropped past a byte budget."""
+    """Decoded corpora of this process, least recently used dropped past a byte budget.
+
+    What the process holds once a corpus is decoded is left out of the garbage collector's
+    scans (``gc.freeze``) until a corpus is dropped: the kept episodes are most of the
+    process's objects, and scanning them again and again as each task's results are built was
+    5-9 % of a moonshot task."""
 
     def __init__(self, budget_bytes: int = CACHE_FILE_BYTES) -> None:
         self.budget = budget_bytes
@@ -118,11 +124,18 @@ class EpisodeCache:
             return hit[0], 0
         eps = list(_decode(ref))
         self.items[ref.fingerprint] = (eps, ref.n_bytes)
+        dropped = False
         while len(self.items) > 1 and sum(n for _, n in self.items.values()) > self.budget:
             self.items.popitem(last=False)
+            dropped = True
+        if dropped:
+            gc.unfreeze()
+            gc.collect()
+        gc.freeze()
         return eps, len(eps)
 
     def clear(self) -> None:
+        gc.unfreeze()
         self.items.clear()
 
 
