@@ -118,6 +118,49 @@ def test_lanes_that_replay_the_same_run_once(corpus: tuple[list, list]) -> None:
     assert together[0].totals == together[2].totals and together[3].totals != together[4].totals
 
 
+def test_lanes_whose_periods_are_alike_on_an_episode_replay_it_once(corpus: tuple[list, list]) -> None:
+    """On an episode whose plans last one step, period factors 1.5, 2.0 and 2.5 are all a period
+    of two steps, 3.0 is three; under a loop whose updater does not tick (CoELA's), no period
+    matters. Lanes alike on the episode replay it once and share the result, each what it gives
+    alone."""
+    from cachesim.engine import LaneSet, replay_episodes
+    from cachesim.replay import episode_data
+
+    evals, train = corpus
+    warm = resolve_warm_start(train, 2)
+    data = next(d for d in map(episode_data, evals) if d.info.benchmark == "tdw-cook")
+    assert data.median_dur == 1.0
+    lanes = [plan_lane(f"agenticcache:loop=textbook,period_factor={p}", None, "lognormal", 0, warm=warm)
+             for p in (1.5, 2.0, 2.5, 3.0)]
+    lanes += [plan_lane(f"agenticcache:loop=coela,period_factor={p}", None, "lognormal", 0, warm=warm)
+              for p in (0.5, 4.0)]
+    (res,) = replay_episodes([data], LaneSet(lanes))
+    assert res[0] is res[1] is res[2] and res[3] is not res[0] and res[4] is res[5] and res[4] is not res[0]
+    for lane, r in zip(lanes, res, strict=True):
+        ((alone,),) = replay_episodes([data], LaneSet([lane]))
+        assert all(np.array_equal(getattr(alone, f), getattr(r, f)) for f in ("s", "c", "ev", "pl"))
+
+
+def test_the_period_an_episode_resolves_is_the_kernels() -> None:
+    """``episode_canonical`` resolves ``period_factor`` to the steps the kernel computes for the
+    episode: a lane given that period replays exactly as the factor does, for random factors on
+    episodes of long (TDW-MAT, a median of 44 steps) and one-step (TDW-COOK) plans."""
+    from cachesim.engine import LaneSet, replay_episodes
+    from cachesim.replay import episode_data
+    from cachesim.strategies.agenticcache import episode_canonical
+
+    rng = np.random.default_rng(3)
+    for bench in ("tdw-mat", "tdw-cook"):
+        data = episode_data(next(iter(read_episodes(TRACES / bench / "gpt-5"))))
+        for f in (0.5, 2.5, 4.5, *rng.uniform(0.05, 6.0, 3).tolist()):  # ties (x.5 steps) round to even, as rint does
+            lane = plan_lane(f"agenticcache:loop=textbook,period_factor={f!r}", None, "lognormal", 1)
+            p = episode_canonical(lane.strategy, data).query_period
+            fixed = plan_lane(f"agenticcache:loop=textbook,query_period={p}", None, "lognormal", 1)
+            ((a,),) = replay_episodes([data], LaneSet([lane]))
+            ((b,),) = replay_episodes([data], LaneSet([fixed]))
+            assert all(np.array_equal(getattr(a, x), getattr(b, x)) for x in ("s", "c", "ev", "pl")), (bench, f, p)
+
+
 def test_episodes_replayed_in_one_call_equal_each_alone(corpus: tuple[list, list],
                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     """replay_episodes (one kernel call for a list of episodes) gives each episode what
@@ -143,7 +186,7 @@ def test_episodes_replayed_in_one_call_equal_each_alone(corpus: tuple[list, list
         together = replay_episodes(datas + datas[:1], LaneSet(lanes))
         for i, rs in enumerate(together):
             assert all(same(r, a) for r, a in zip(rs, alone[i % len(datas)], strict=True)), i
-    assert all(c.gen > 0 for d in datas for cs in d._views["plans"].values() for c in cs)
+    assert all(c.gen > 0 for d in datas for p in d._views["plans"].values() for c in p.calls)
 
 
 def test_speculative_adopts_a_verification_that_arrives_while_a_later_draft_is_awaited(tmp_path: Path) -> None:

@@ -259,6 +259,8 @@ class LaneSet:
         self.use_jit = jit if jit is not None else not jit_disabled()
         self.key = _canonical(_PlanKey(("plan", self.use_jit, tuple(_lane_key(ln) for ln in self.lanes))))
         self.static = [_static(ln, self.use_jit) for ln in self.lanes]
+        self.episodic = _Episodic.of(self)
+        """What an episode's own canonical forms need (:func:`_episode_alias`), or None."""
         classes: dict[Any, list[int]] = {}
         for i, (ln, st) in enumerate(zip(self.lanes, self.static, strict=True)):
             key = (st.smod.__name__, st.pmod.__name__, st.dmod.__name__, st.skey, st.pkey,
@@ -315,6 +317,56 @@ class LaneSet:
         return out
 
 
+@dataclass(frozen=True)
+class _Episodic:
+    """The distinct strategy configs of a lane set whose module has ``episode_canonical``
+    (a strategy's knobs resolved for one episode: two lanes equal after it replay that episode
+    the same), with that hook, and for each lane its strategy's index among them (-1: no hook)
+    and the index of the rest of its key among the lanes'."""
+
+    strategies: tuple[Any, ...]
+    hooks: tuple[Callable[[Any, EpisodeData], Any], ...]
+    strategy_of: tuple[int, ...]
+    rest_of: tuple[int, ...]
+
+    @classmethod
+    def of(cls, ls: LaneSet) -> _Episodic | None:
+        hooks = [getattr(st.smod, "episode_canonical", None) for st in ls.static]
+        if len(ls.lanes) < 2 or not any(hooks):
+            return None
+        strategies: dict[Any, int] = {}
+        fns: list[Callable[[Any, EpisodeData], Any]] = []
+        rests: dict[tuple, int] = {}
+        sid, rid = [], []
+        for ln, h in zip(ls.lanes, hooks, strict=True):
+            if h is None:
+                sid.append(-1)
+            else:
+                k = strategies.setdefault(ln.strategy, len(strategies))
+                if k == len(fns):
+                    fns.append(h)
+                sid.append(k)
+            rid.append(rests.setdefault(_lane_key(ln)[1:], len(rests)))
+        return cls(tuple(strategies), tuple(fns), tuple(sid), tuple(rid))
+
+
+def _episode_alias(data: EpisodeData, ls: LaneSet) -> list[int] | None:
+    """For each lane, the first lane that replays ``data`` as it does (its strategy's
+    ``episode_canonical`` equal, the rest of its configuration the same), whose result it takes;
+    None when every lane replays on its own."""
+    ep = ls.episodic
+    if ep is None:
+        return None
+    canon: dict[Any, int] = {}
+    cid = [canon.setdefault(h(s, data), len(canon)) for s, h in zip(ep.strategies, ep.hooks, strict=True)]
+    if len(canon) == len(cid):
+        return None
+    first: dict[tuple, int] = {}
+    alias = [first.setdefault((cid[k], r) if k >= 0 else (-1, i), i)
+             for i, (k, r) in enumerate(zip(ep.strategy_of, ep.rest_of, strict=True))]
+    return alias if len(first) < len(alias) else None
+
+
 def replay_lanes(data: EpisodeData, lanes: Sequence[Lane] | LaneSet, *, jit: bool | None = None) -> list[JobResult]:
     """Replay ``data`` once per lane (see the module docstring). ``jit=False`` runs the kernel
     as plain Python (as ``CACHESIM_JIT=0`` does); a policy with a Python scoring function always
@@ -346,16 +398,34 @@ def replay_episodes(datas: Sequence[EpisodeData], lanes: Sequence[Lane] | LaneSe
     return hit.run(len(ls))
 
 
-def _calls(data: EpisodeData, ls: LaneSet) -> list[_Call]:
+@dataclass
+class _Plan:
+    """An episode's prepared kernel calls for a lane set, and which lanes take another's result
+    (:func:`_episode_alias`; None: none)."""
+
+    calls: list[_Call]
+    alias: list[int] | None
+
+
+def _calls(data: EpisodeData, ls: LaneSet) -> _Plan:
     """The prepared kernel calls of ``data`` for lane set ``ls`` (kept with the episode)."""
-    return memo(data._views.setdefault("plans", {}), ls.key, lambda: [_prepare(data, ls, g) for g in _groups(data, ls)],
-                _PLANS_KEPT)
+    def make() -> _Plan:
+        alias = _episode_alias(data, ls)
+        skip = frozenset(i for i, a in enumerate(alias) if a != i) if alias is not None else frozenset()
+        return _Plan([_prepare(data, ls, g) for g in _groups(data, ls, skip)], alias)
+
+    return memo(data._views.setdefault("plans", {}), ls.key, make, _PLANS_KEPT)
 
 
-def _groups(data: EpisodeData, ls: LaneSet) -> list[_Group]:
-    """The lanes that can share a kernel call, with the prepared arrays they share."""
+def _groups(data: EpisodeData, ls: LaneSet, skip: frozenset[int] = frozenset()) -> list[_Group]:
+    """The lanes that can share a kernel call (those of ``skip`` left out), with the prepared
+    arrays they share."""
     groups: dict[Any, _Group] = {}
     for members in ls.classes:
+        if skip:
+            members = [i for i in members if i not in skip]
+            if not members:
+                continue
         i = members[0]
         lane, st = ls.lanes[i], ls.static[i]
         smod, pmod = st.smod, st.pmod
@@ -563,9 +633,10 @@ class _Batch:
     larger buffers (:meth:`_Call.retry`) makes the batch stale; until it is rebuilt its
     arguments are the call's old ones, which only make the kernel ask for larger buffers again."""
 
-    def __init__(self, calls: list[list[_Call]]) -> None:
-        self.n_episodes = len(calls)
-        flat = [(e, c) for e, cs in enumerate(calls) for c in cs]
+    def __init__(self, plans: list[_Plan]) -> None:
+        self.n_episodes = len(plans)
+        self.aliases = [p.alias for p in plans]
+        flat = [(e, c) for e, p in enumerate(plans) for c in p.calls]
         self.gens = [(c, c.gen) for _, c in flat]
         self.runs: list[tuple[Any, Any, list[tuple[int, _Call]], np.ndarray, tuple[int, int, int, int]]] = []
         by_fn: dict[int, list[tuple[int, _Call]]] = {}
@@ -617,6 +688,11 @@ class _Batch:
                                   OUT_PL[p0:p0 + n * cap_pl].reshape(n, cap_pl, L.PL_COLS), outs[e], range(n))
                 if again:
                     c.retry(again, outs[e])
+        for out, alias in zip(outs, self.aliases, strict=True):
+            if alias is not None:
+                for i, k in enumerate(alias):
+                    if k != i:
+                        out[i] = out[k]
         return outs  # type: ignore[return-value]
 
 

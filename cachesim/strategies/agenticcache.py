@@ -402,9 +402,34 @@ def canonical(cfg: AgenticCacheStrategyConfig) -> AgenticCacheStrategyConfig:
     """``cfg`` with the knobs that change nothing under its others at their defaults (without
     updates or replacement no query is ever periodic, so the period is unused): lanes equal
     after it replay once (:func:`cachesim.engine.run.replay_episodes`)."""
-    if cfg.updates or cfg.replacement:
+    if _updating_cfg(cfg):
         return cfg
     return replace(cfg, query_period=None, period_factor=AgenticCacheStrategyConfig.period_factor)
+
+
+def episode_canonical(cfg: AgenticCacheStrategyConfig, data) -> AgenticCacheStrategyConfig:
+    """:func:`canonical` of ``cfg`` as it replays episode ``data``: the updater's period in steps
+    (``query_period``) where it is periodic on this episode, resolved from ``period_factor`` and
+    the episode's median plan duration exactly as :func:`_period` resolves it; no period where
+    the updater is not periodic there (the trace's loop model queries back to back, or at its
+    decisions). Configurations equal after it replay this episode once: on episodes whose plans
+    last a step, ten period factors from 0.5 to 5 are five periods."""
+    cfg = canonical(cfg)
+    if not _updating_cfg(cfg):
+        return cfg
+    loop = data.info.loop if cfg.loop == "trace" else cfg.loop
+    updater = cfg.updater if cfg.updater != "loop" else LOOP_DEFAULTS[loop][LOOP_KNOBS.index("updater")]
+    if updater != "periodic":
+        return replace(cfg, query_period=None, period_factor=AgenticCacheStrategyConfig.period_factor)
+    period = cfg.query_period
+    if period is None:
+        md = data.median_dur
+        period = max(1, round(cfg.period_factor * md)) if md > 0 else 1
+    return replace(cfg, query_period=period, period_factor=AgenticCacheStrategyConfig.period_factor)
+
+
+def _updating_cfg(cfg: AgenticCacheStrategyConfig) -> bool:
+    return cfg.updates or cfg.replacement
 
 
 def pack(cfg: AgenticCacheStrategyConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -20,6 +20,10 @@ Python that numba compiles (see ``docs/plugins.md``):
 ``on_plan_end(j, agent, right)``    a plan ended (before the next decision)
 ``canonical(cfg)`` (optional)       ``cfg`` with the knobs that change nothing under its others
                                     reset: lanes equal after it replay once
+``episode_canonical(cfg, data)``    (optional) the same for one episode: knobs it makes
+                                    irrelevant reset, or resolved to the value they take there
+                                    (agenticcache: the updater's period in steps); lanes equal
+                                    after it replay that episode once
 
 ``j`` is the job (:data:`cachesim.engine.loop.Job`); the actions are the functions of
 :mod:`cachesim.engine.loop`. ``uses_policy`` says whether the strategy consults a policy (the
