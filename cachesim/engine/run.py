@@ -261,6 +261,13 @@ class LaneSet:
         self.static = [_static(ln, self.use_jit) for ln in self.lanes]
         self.episodic = _Episodic.of(self)
         """What an episode's own canonical forms need (:func:`_episode_alias`), or None."""
+        index: dict[Any, int] = {}
+        self.delay_of = [index.setdefault(ln.delay, len(index)) for ln in self.lanes]
+        """Each lane's delay config, as an index into :attr:`delays` (the distinct ones): an
+        episode packs each once."""
+        self.delays = list(index)
+        self.delay_keys = [_canonical(_PlanKey(("dk", d))) for d in self.delays]
+        """Each distinct delay config's key in an episode's packed delays, hashed once."""
         classes: dict[Any, list[int]] = {}
         for i, (ln, st) in enumerate(zip(self.lanes, self.static, strict=True)):
             key = (st.smod.__name__, st.pmod.__name__, st.dmod.__name__, st.skey, st.pkey,
@@ -269,6 +276,10 @@ class LaneSet:
             classes.setdefault(key, []).append(i)
         self.classes = list(classes.values())
         """Lanes that share a kernel call on any episode, whatever it is."""
+        self.class_keys = [self._class_key(c[0]) for c in self.classes]
+        """Per class, the key of its strategy's prepared arrays on an episode and the rest of
+        its group's key, hashed once (an episode's grouping would otherwise hash each class's
+        configs again)."""
         self._packed: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
         first: dict[tuple, int] = {}
         owner = [first.setdefault(_replays_as(ln), i) for i, ln in enumerate(self.lanes)]
@@ -281,6 +292,13 @@ class LaneSet:
             at = {lane: k for k, lane in enumerate(firsts)}
             self.alias = [at[o] for o in owner]
             self.distinct = LaneSet([self.lanes[i] for i in firsts], jit=self.use_jit)
+
+    def _class_key(self, i: int) -> tuple[_PlanKey, _PlanKey]:
+        ln, st = self.lanes[i], self.static[i]
+        return (_canonical(_PlanKey(("sd", st.smod.__name__, st.skey))),
+                _PlanKey((st.smod.__name__, st.pmod.__name__, st.dmod.__name__, st.pkey,
+                          id(ln.warm) if st.uses else None, st.compiled,
+                          tuple(id(f) for m in st.extra.values() for f in m.values()))))
 
     @classmethod
     def of(cls, lanes: Sequence[Lane], *, jit: bool | None = None) -> LaneSet:
@@ -358,7 +376,8 @@ def _episode_alias(data: EpisodeData, ls: LaneSet) -> list[int] | None:
     if ep is None:
         return None
     canon: dict[Any, int] = {}
-    cid = [canon.setdefault(h(s, data), len(canon)) for s, h in zip(ep.strategies, ep.hooks, strict=True)]
+    cid = [canon.setdefault(_memo(data, ("episode_canonical", s), lambda s=s, h=h: h(s, data)), len(canon))
+           for s, h in zip(ep.strategies, ep.hooks, strict=True)]
     if len(canon) == len(cid):
         return None
     first: dict[tuple, int] = {}
@@ -421,7 +440,7 @@ def _groups(data: EpisodeData, ls: LaneSet, skip: frozenset[int] = frozenset()) 
     """The lanes that can share a kernel call (those of ``skip`` left out), with the prepared
     arrays they share."""
     groups: dict[Any, _Group] = {}
-    for members in ls.classes:
+    for members, (sd_key, rest) in zip(ls.classes, ls.class_keys, strict=True):
         if skip:
             members = [i for i in members if i not in skip]
             if not members:
@@ -431,10 +450,8 @@ def _groups(data: EpisodeData, ls: LaneSet, skip: frozenset[int] = frozenset()) 
         smod, pmod = st.smod, st.pmod
         target = lane.target_model or data.planner_model
         models = (target, target if st.draft is _NO_DRAFT else st.draft)
-        sd = _memo(data, ("sd", smod.__name__, st.skey),
-                   lambda s=smod, c=lane.strategy: _intern(data, s.__name__, s.prepare(data, c)))
-        key = (smod.__name__, pmod.__name__, st.dmod.__name__, id(sd), st.pkey, id(lane.warm) if st.uses else None,
-               models, st.compiled, tuple(id(f) for m in st.extra.values() for f in m.values()))
+        sd = _memo(data, sd_key, lambda s=smod, c=lane.strategy: _intern(data, s.__name__, s.prepare(data, c)))
+        key = (id(sd), rest, models)
         g = groups.get(key)
         if g is None:
             if st.uses:
@@ -699,10 +716,14 @@ class _Batch:
 def _prepare(data: EpisodeData, lanes: LaneSet, g: _Group) -> _Call:
     fn = kernel(g.smod.__name__, g.pmod.__name__, g.dmod.__name__, compiled=g.compiled, extra=g.extra)
     ls = [lanes.lanes[i] for i in g.lanes]
-    dk = [_memo(data, ("dk", g.dmod.__name__, ln.delay, g.models), lambda c=ln.delay: g.dmod.pack(c, data, g.models))
-          for ln in ls]
+    at: dict[int, int] = {}
+    for i in g.lanes:
+        at.setdefault(lanes.delay_of[i], len(at))
+    dk = [_memo(data, (lanes.delay_keys[u], g.dmod.__name__, g.models),
+                lambda c=lanes.delays[u]: g.dmod.pack(c, data, g.models)) for u in at]
+    pick = np.array([at[lanes.delay_of[i]] for i in g.lanes], dtype=np.int64)
     packed = lanes.packed(g)
-    args = (*packed, _stack([k[0] for k in dk], np.int64), _stack([k[1] for k in dk], np.float64))
+    args = (*packed, _stack([k[0] for k in dk], np.int64)[pick], _stack([k[1] for k in dk], np.float64)[pick])
     seeds = sorted({ln.seed for ln in ls})
     slot = {s: k for k, s in enumerate(seeds)}
     call = _Call(data, fn, kernel_episode(data, g.models), g, seeds, args,
