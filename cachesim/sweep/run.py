@@ -178,16 +178,19 @@ def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bo
 
 
 def _alike_together(group: list[Trial]) -> list[Trial]:
-    """``group`` with the trials that replay the same (equal after
-    :func:`cachesim.engine.run.canonical_strategy`) right after the first of them, the plan's
-    order otherwise kept: a task's lanes then hold them together, and the engine replays them
-    once."""
+    """``group`` with the trials that differ only in their strategy next to each other (in the
+    order their configurations first appear), and among them those that replay the same (equal
+    after :func:`cachesim.engine.run.canonical_strategy`) right after the first of them, the
+    plan's order otherwise kept. A task's lanes then hold together the trials the engine may
+    replay once: on every episode (the same canonical strategy), or on some (equal after the
+    strategy's ``episode_canonical``, such as updater periods that round to the same steps)."""
+    rests: dict[tuple, int] = {}
     first: dict[tuple, int] = {}
-    rank = [first.setdefault((canonical_strategy(t.strategy), t.policy, t.warm, t.delay, t.engine, t.seed,
-                              t.target_model), i) for i, t in enumerate(group)]
-    if len(first) == len(group):
-        return group
-    return [group[i] for i in sorted(range(len(group)), key=lambda i: (rank[i], i))]
+    rest = [rests.setdefault((t.policy, t.warm, t.delay, t.engine, t.seed, t.target_model), i)
+            for i, t in enumerate(group)]
+    rank = [first.setdefault((canonical_strategy(t.strategy), rest[i]), i) for i, t in enumerate(group)]
+    order = sorted(range(len(group)), key=lambda i: (rest[i], rank[i], i))
+    return [group[i] for i in order]
 
 
 def _task(plan: SweepPlan, t: Trial) -> TrialTask:
