@@ -200,7 +200,7 @@ _STATICS_MAX = 65536
 
 
 def _static(lane: Lane, use_jit: bool) -> _Static:
-    return memo(_STATICS, (lane.strategy, lane.policy, lane.delay, use_jit), lambda: _resolve_static(lane, use_jit),
+    return memo(_STATICS, (lane.strategy, lane.policy, type(lane.delay), use_jit), lambda: _resolve_static(lane, use_jit),
                 _STATICS_MAX)
 
 
