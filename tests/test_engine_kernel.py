@@ -276,7 +276,7 @@ _UNMUTED = """
 import json, sys
 from pathlib import Path
 import cachesim.strategies.agenticcache as ac
-ac.mute_ticks = ac.hold_ticks = lambda j, a, period: None
+ac.mute_ticks = lambda j, a, period: None
 from cachesim.replay import replay
 from cachesim.trace import read_episodes
 traces, out, spec, delay = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3], sys.argv[4]
@@ -301,7 +301,7 @@ r.plans.write_parquet(out / "plans.parquet")
 def test_muted_ticks_pass_as_if_each_had_come(corpus: tuple[list, list], tmp_path: Path, spec: str, delay: str) -> None:
     """The periodic updater mutes its ticks while they can do nothing, and the engine passes them
     without calling it, several at once: the results are exactly those of calling it at every
-    tick (plain Python, ``mute_ticks`` and ``hold_ticks`` disabled, in a fresh process)."""
+    tick (plain Python, ``mute_ticks`` disabled, in a fresh process)."""
     import json
     import subprocess
     import sys

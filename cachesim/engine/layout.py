@@ -69,12 +69,7 @@ class S(IntEnum):
     STOP = 22
     """Set by a strategy (``loop.stop``): the episode ends at the current step, as by its budget."""
     TICK_A = 23
-    """The agent whose tick comes first, of those not muted (-1: none)."""
-    TICKED_STEP = 24
-    TICKED_AGENT = 25
-    """Every tick before the event being handled has passed: those of steps below
-    ``TICKED_STEP``, and of that step those of agents below ``TICKED_AGENT`` (``loop.unmute_ticks``
-    passes a muted agent's ticks up to there)."""
+    """The agent whose tick comes first (-1: none)."""
 
 
 N_S = len(S)
@@ -103,8 +98,6 @@ class A(IntEnum):
     """The step of the agent's next tick (``loop.tick``), -1: none."""
     TICK_MUTE = 15
     """0, or the period of the agent's ticks while they do nothing (``loop.mute_ticks``)."""
-    TICK_HOLD = 16
-    """1 while only the strategy unmutes the agent's ticks (``loop.hold_ticks``)."""
 
 
 N_A = len(A)

@@ -17,11 +17,7 @@ strategy timer) and wall events ``(time_us, seq, query)`` (an LLM answer arrives
 is the earlier of the two in wall time; at equal times answers come first. ``seq`` is one
 per-job counter, so no two events tie. Besides the queue, each agent has at most one *tick*
 (:func:`tick`, a periodic strategy's clock): a step event after every other of its step, ticks of
-one step in agent order. A tick its strategy muted is no event: when the ticks are unmuted, those
-that came meanwhile are passed at once (:func:`mute_ticks`, :func:`unmute_ticks`; ``S[TICKED_*]``
-says which ticks the event being handled comes after; "at equal times answers come first" holds
-for answers already in flight, an answer due now that a tick of this step has just sent comes
-after the ticks before it).
+one step in agent order. A tick its strategy muted passes without a call (:func:`mute_ticks`).
 
 A job is one episode replayed under one configuration (a lane); :func:`run_lanes` replays one
 episode for many lanes, each exactly as if it were replayed alone.
@@ -180,7 +176,7 @@ def log_plan(j, a, start, end, why):
 def _start_plan(j, a, t, right, duration, row):
     s = step_now(j)
     j.A[a, A.PTYPE] = t
-    _changed(j, a)
+    unmute_ticks(j, a)
     j.A[a, A.PRIGHT] = right
     j.A[a, A.PROW] = row
     j.A[a, A.PSTART] = s
@@ -272,7 +268,7 @@ def block(j, a, q):
         fail(j, E_ALREADY_BLOCKED, a)
         return
     j.A[a, A.STATUS] = BLOCKED
-    _changed(j, a)
+    unmute_ticks(j, a)
     j.S[S.N_ACTIVE] -= 1
     if j.Q[q, Q.BLOCKING] == WAIT_WORLD:
         j.S[S.N_BLOCKED] += 1
@@ -409,7 +405,7 @@ def interrupt(j, a):
     j.C[a, C.WRONG_STEPS] += ran
     log_plan(j, a, j.A[a, A.PSTART], s, END_INTERRUPTED)
     j.A[a, A.PTYPE] = -1
-    _changed(j, a)
+    unmute_ticks(j, a)
     j.C[a, C.REPLACED] += 1
     return ran
 
@@ -444,7 +440,7 @@ def park(j, a):
         fail(j, E_ALREADY_BLOCKED, a)
         return
     j.A[a, A.STATUS] = BLOCKED
-    _changed(j, a)
+    unmute_ticks(j, a)
     j.S[S.N_ACTIVE] -= 1
     j.A[a, A.BLOCK_US] = j.S[S.NOW]
     j.A[a, A.BLOCK_Q] = -1
@@ -458,7 +454,7 @@ def unblock(j, a):
         j.S[S.N_BLOCKED] -= 1
     j.A[a, A.BLOCK_Q] = -1
     j.A[a, A.STATUS] = ACTIVE
-    _changed(j, a)
+    unmute_ticks(j, a)
     j.S[S.N_ACTIVE] += 1
     w = j.S[S.NOW] - j.A[a, A.BLOCK_US]
     j.C[a, C.WAIT_US] += w
@@ -498,20 +494,18 @@ def _first_tick(j):
     best = -1
     for a in range(j.A.shape[0]):
         t = j.A[a, A.TICK]
-        if t != -1 and j.A[a, A.TICK_MUTE] == 0 and (best == -1 or t < j.A[best, A.TICK]):
+        if t != -1 and (best == -1 or t < j.A[best, A.TICK]):
             best = a
     j.S[S.TICK_A] = best
 
 
 def tick(j, a, step):
     """Call the strategy's ``on_timer(a, 0)`` at step boundary ``step``, as agent ``a``'s *tick*
-    (in place of the one it had; its ticks unmuted): ticks come after every other event of their
-    step, and ticks of one step in the order of their agents. They are kept beside the event
-    queue, one per agent, so a strategy that ticks at a fixed period pays no queue operation for
-    them."""
+    (in place of the one it had): ticks come after every other event of their step, and ticks
+    of one step in the order of their agents. They are kept beside the event queue, one per
+    agent, so a strategy that ticks at a fixed period pays no queue operation for them."""
     j.A[a, A.TICK] = step
-    j.A[a, A.TICK_MUTE] = 0
-    j.A[a, A.TICK_HOLD] = 0
+    unmute_ticks(j, a)
     _first_tick(j)
 
 
@@ -519,66 +513,61 @@ def mute_ticks(j, a, period):
     """Until ``unmute_ticks`` or ``tick``, or until the engine changes agent ``a``'s state (a plan
     starts or ends, its pending decision moves, it blocks, unblocks or finishes), ``a``'s ticks do
     nothing: each passes as if its ``on_timer`` had only scheduled the next one ``period`` steps
-    on. A muted tick is no event at all: when the ticks are unmuted, those that came meanwhile
-    are passed at once. For a strategy whose tick, given that state, does nothing until it says
-    otherwise."""
+    on (the loop passes those that come before any other event at once). For a strategy whose
+    tick, given that state, does nothing until it says otherwise."""
     j.A[a, A.TICK_MUTE] = period
-    _first_tick(j)
-
-
-def hold_ticks(j, a, period):
-    """:func:`mute_ticks`, but only the strategy unmutes them (``unmute_ticks`` or ``tick``),
-    whatever the engine changes: for a tick that does nothing until the strategy's own state
-    changes (e.g. while the agent's query is in flight, until its answer)."""
-    j.A[a, A.TICK_HOLD] = 1
-    mute_ticks(j, a, period)
 
 
 def unmute_ticks(j, a):
-    """Agent ``a``'s ticks call its strategy again, from the first that has not yet come."""
-    j.A[a, A.TICK_HOLD] = 0
-    p = j.A[a, A.TICK_MUTE]
-    if p == 0:
-        return
+    """Agent ``a``'s ticks call its strategy again."""
     j.A[a, A.TICK_MUTE] = 0
-    t = j.A[a, A.TICK]
-    if t != -1:
-        x = j.S[S.TICKED_STEP] + (1 if a < j.S[S.TICKED_AGENT] else 0)
-        if t < x:
-            j.A[a, A.TICK] = t + ((x - t + p - 1) // p) * p
-    _first_tick(j)
 
 
-def _changed(j, a):
-    """The engine changed agent ``a``'s state: its muted ticks call the strategy again, unless
-    the strategy holds them (:func:`hold_ticks`)."""
-    if j.A[a, A.TICK_MUTE] != 0 and not j.A[a, A.TICK_HOLD]:
-        unmute_ticks(j, a)
-
-
-def _ticked(j, step, agent):
-    """The event now handled comes after every tick before agent ``agent``'s of step ``step``
-    (those before an earlier event came before it too)."""
+def _pass_tick(j, a, budget):
+    """Agent ``a``'s tick has come (at ``S[NOW]``). A muted tick passes, and with it every muted
+    tick, of any agent, that comes before the next other event (one in the queue, an answer, an
+    unmuted tick, the end of the budget)."""
     s = j.S
-    if step > s[S.TICKED_STEP] or (step == s[S.TICKED_STEP] and agent > s[S.TICKED_AGENT]):
-        s[S.TICKED_STEP] = step
-        s[S.TICKED_AGENT] = agent
-
-
-def _muted(j):
-    """Whether an agent with work left has a muted tick (the episode then runs on to its budget)."""
-    for a in range(j.A.shape[0]):
-        if j.A[a, A.TICK] != -1 and j.A[a, A.TICK_MUTE] != 0 and j.A[a, A.STATUS] != DONE:
-            return True
-    return False
-
-
-def _pass_tick(j, a):
-    """Agent ``a``'s tick has come (at ``S[NOW]``): its strategy's ``on_timer``, unless it is done."""
-    j.A[a, A.TICK] = -1
+    p = j.A[a, A.TICK_MUTE]
+    if j.A[a, A.STATUS] == DONE or p == 0:
+        j.A[a, A.TICK] = -1
+        _first_tick(j)
+        if j.A[a, A.STATUS] != DONE:
+            S_on_timer(j, a, 0)
+        return
+    j.A[a, A.TICK] += p
+    if s[S.RUNNING]:
+        sps = j.ep.I[EP_SPS]
+        lim = budget
+        if s[S.HS_N] > 0 and j.HS[0, 0] - 1 < lim:
+            lim = j.HS[0, 0] - 1
+        if s[S.HW_N] > 0:
+            w = s[S.ANCHOR_S] + (j.HW[0, 0] - s[S.ANCHOR_T] - 1) // sps
+            if w < lim:
+                lim = w
+        n = j.A.shape[0]
+        last = -1
+        for b in range(n):
+            pb = j.A[b, A.TICK_MUTE]
+            tb = j.A[b, A.TICK]
+            if tb == -1 or pb == 0 or j.A[b, A.STATUS] == DONE:
+                continue
+            m = lim
+            for c in range(n):
+                u = j.A[c, A.TICK]
+                if c == b or u == -1 or (j.A[c, A.TICK_MUTE] != 0 and j.A[c, A.STATUS] != DONE):
+                    continue
+                bound = u if b < c else u - 1
+                if bound < m:
+                    m = bound
+            if tb <= m:
+                k = (m - tb) // pb
+                j.A[b, A.TICK] = tb + (k + 1) * pb
+                if tb + k * pb > last:
+                    last = tb + k * pb
+        if last != -1:
+            s[S.NOW] = s[S.ANCHOR_T] + (last - s[S.ANCHOR_S]) * sps
     _first_tick(j)
-    if j.A[a, A.STATUS] != DONE:
-        S_on_timer(j, a, 0)
 
 
 def log_decision(j, a, kind, predicted):
@@ -650,7 +639,7 @@ def finish_agent(j, a):
     elif j.A[a, A.STATUS] == BLOCKED and j.A[a, A.BLOCK_Q] >= 0 and j.Q[j.A[a, A.BLOCK_Q], Q.BLOCKING] == WAIT_WORLD:
         j.S[S.N_BLOCKED] -= 1
     j.A[a, A.STATUS] = DONE
-    _changed(j, a)
+    unmute_ticks(j, a)
     j.S[S.N_DONE] += 1
     update_running(j)
 
@@ -674,7 +663,7 @@ def plan_end(j, a):
     end = j.A[a, A.PEND]
     log_plan(j, a, start, end, END_DONE)
     j.A[a, A.PTYPE] = -1
-    _changed(j, a)
+    unmute_ticks(j, a)
     if right and j.A[a, A.PROW] != j.A[a, A.PENDING]:
         j.C[a, C.RIGHT_STEPS] += end - start
         j.RD[j.A[a, A.PROW]] = 1
@@ -776,9 +765,6 @@ def run_job(j):
         from_tick = ta != -1 and (s[S.HS_N] == 0 or j.A[ta, A.TICK] < HS[0, 0])
         scheduled = from_tick or s[S.HS_N] > 0
         s_next = j.A[ta, A.TICK] if from_tick else (HS[0, 0] if s[S.HS_N] > 0 else 0)
-        if not scheduled and _muted(j):
-            scheduled = True
-            s_next = budget + 1
         if s[S.RUNNING] and scheduled:
             if s_next > budget:
                 t_budget = s[S.ANCHOR_T] + (budget - s[S.ANCHOR_S]) * sps
@@ -794,12 +780,7 @@ def run_job(j):
             t_step = s[S.NOW]
         if s[S.HW_N] > 0 and (not have_step or HW[0, 0] <= t_step):
             pop(HW, s, S.HW_N, 2, ev)
-            if s[S.RUNNING]:
-                s[S.NOW] = ev[0]
-                _ticked(j, step_now(j), 0)
-            else:
-                _ticked(j, s[S.PAUSED] + (1 if ev[0] > s[S.NOW] else 0), 0)
-                s[S.NOW] = ev[0]
+            s[S.NOW] = ev[0]
             q = ev[2]
             if j.Q[q, Q.CANCELLED]:
                 continue
@@ -815,11 +796,9 @@ def run_job(j):
             continue
         s[S.NOW] = t_step
         if from_tick:
-            _ticked(j, s_next, ta)
-            _pass_tick(j, ta)
+            _pass_tick(j, ta, budget)
             continue
         pop(HS, s, S.HS_N, 3, ev)
-        _ticked(j, ev[0], 0)
         a = ev[3]
         kind = ev[4]
         tag = ev[5]

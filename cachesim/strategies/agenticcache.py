@@ -167,7 +167,6 @@ from cachesim.engine.loop import (
     P_predict,
     count,
     executed_since,
-    hold_ticks,
     idle,
     interrupt,
     log_decision,
@@ -761,14 +760,11 @@ def _decide(j, a):
 def on_timer(j, a, tag):
     """The periodic updater's tick: a background query every ``period`` steps, unless one is in
     flight or the agent is suppressed or not acting: then the ticks do nothing until its state
-    changes (an answer, a plan, a decision; with a query in flight, only its answer)."""
+    changes (an answer, a plan, a decision)."""
     p = j.ss.s[a, X_PERIOD]
     tick(j, a, step_now(j) + p)
-    if j.ss.s[a, X_INFLIGHT] != -1:
-        hold_ticks(j, a, p)
-        return
     r = j.A[a, A.PENDING]
-    if (j.A[a, A.STATUS] != ACTIVE
+    if (j.ss.s[a, X_INFLIGHT] != -1 or j.A[a, A.STATUS] != ACTIVE
             or (j.ski[K_CONFIRM_SUPP] and j.ss.s[a, X_CONFIRMED] and j.A[a, A.PTYPE] != -1)
             or (j.ski[K_CORRECT_SUPP] and j.ss.s[a, X_CORRECTED_ROW] == r)):
         mute_ticks(j, a, p)
