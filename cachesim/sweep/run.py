@@ -154,8 +154,9 @@ def trial_schema(trials: list[Trial]) -> dict[str, pl.DataType]:
 
 def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bool | None = None,
                chunk: int | None = None, sink: PartSink | None = None) -> list[Task]:
-    """Group ``trials`` into tasks, per corpus, in the plan's order (``sink``: where their
-    workers write their rows, :class:`~cachesim.sweep.worker.Task`)."""
+    """Group ``trials`` into tasks, per corpus, the trials that differ only in their strategy
+    next to each other (:func:`_alike_together`), otherwise in the plan's order (``sink``: where
+    their workers write their rows, :class:`~cachesim.sweep.worker.Task`)."""
     by_corpus: dict[str, list[Trial]] = {}
     for t in trials:
         by_corpus.setdefault(t.corpus, []).append(t)
