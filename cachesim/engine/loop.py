@@ -74,7 +74,7 @@ S_alloc = S_begin = S_on_decision = S_on_answer = S_on_timer = S_on_plan_end = N
 P_alloc = P_context = P_executed = P_predict = P_confirm = P_correct = P_insert = P_size = P_error = None
 D_alloc = D_sample = None
 
-REFCOUNTED = ("new_job", "run_lanes", "run_calls")
+REFCOUNTED = ("new_buffers", "new_job", "run_lanes", "run_calls")
 """The functions here that allocate; the others are compiled without reference counting
 (:func:`cachesim.engine.link.refcounted`)."""
 
@@ -816,10 +816,30 @@ def run_job(j):
     s[S.END_STEP] = step_now(j)
 
 
-def new_job(ep, eki, hint, U, Z, sd, ski, skf, pd, pki, pkf, dki, dkf):
-    """A job at the start of the episode, with buffers sized by ``hint``. The heaps, queries,
-    plan history and logs are not zeroed (zeroing them was a third of a short episode's replay):
-    a row is read only below its buffer's count, and every row is written in full when counted."""
+def new_buffers(n_agents, HINT, EKI):
+    """The heaps, queries, plan history and logs of every lane of one call, each as large as
+    the largest lane's ``HINT`` asks: :func:`new_job` gives each lane views of them, so that
+    lanes run one after another in the same memory (allocating them per lane was a sixth of
+    the kernel's time in a sweep)."""
+    mx = np.zeros(HINT.shape[1], dtype=np.int64)
+    record = False
+    for lane in range(HINT.shape[0]):
+        for h in range(HINT.shape[1]):
+            if HINT[lane, h] > mx[h]:
+                mx[h] = HINT[lane, h]
+        if EKI[lane, E.RECORD]:
+            record = True
+    return (np.empty((mx[H.HEAP], 6), dtype=np.int64), np.empty((mx[H.QUERIES], 3), dtype=np.int64),
+            np.empty((mx[H.QUERIES], N_Q), dtype=np.int64), np.empty(n_agents * mx[H.EXEC], dtype=np.int64),
+            np.empty((mx[H.EVENTS] if record else 0, EV_COLS), dtype=np.int64),
+            np.empty((mx[H.PLANS] if record else 0, PL_COLS), dtype=np.int64))
+
+
+def new_job(ep, eki, hint, U, Z, sd, ski, skf, pd, pki, pkf, dki, dkf, bufs):
+    """A job at the start of the episode, its buffers views of ``bufs`` (:func:`new_buffers`)
+    sized by ``hint``. The heaps, queries, plan history and logs are not zeroed (zeroing them was
+    a third of a short episode's replay): a row is read only below its buffer's count, and every
+    row is written in full when counted, so a buffer a lane before left behind is as good as new."""
     n_agents = ep.AG.shape[0]
     st = np.zeros(N_S, dtype=np.int64)
     ag = np.zeros((n_agents, N_A), dtype=np.int64)
@@ -836,12 +856,12 @@ def new_job(ep, eki, hint, U, Z, sd, ski, skf, pd, pki, pkf, dki, dkf):
     st[S.TICK_A] = -1
     st[S.BUDGET] = ep.I[EP_BUDGET]
     counters = np.zeros((n_agents, N_C), dtype=np.int64)
-    hs = np.empty((hint[H.HEAP], 6), dtype=np.int64)
-    hw = np.empty((hint[H.QUERIES], 3), dtype=np.int64)
-    qs = np.empty((hint[H.QUERIES], N_Q), dtype=np.int64)
-    ex = np.empty((n_agents, hint[H.EXEC]), dtype=np.int64)
-    evs = np.empty((hint[H.EVENTS] if eki[E.RECORD] else 0, EV_COLS), dtype=np.int64)
-    pls = np.empty((hint[H.PLANS] if eki[E.RECORD] else 0, PL_COLS), dtype=np.int64)
+    hs = bufs[0][:hint[H.HEAP]]
+    hw = bufs[1][:hint[H.QUERIES]]
+    qs = bufs[2][:hint[H.QUERIES]]
+    ex = bufs[3][:n_agents * hint[H.EXEC]].reshape((n_agents, hint[H.EXEC]))
+    evs = bufs[4][:hint[H.EVENTS] if eki[E.RECORD] else 0]
+    pls = bufs[5][:hint[H.PLANS] if eki[E.RECORD] else 0]
     dr = Draws(U, Z, np.zeros(U.shape[0] + 1, dtype=np.int64), np.zeros(1, dtype=np.int64))
     ss = S_alloc(sd, ski, skf, n_agents)
     ps = P_alloc(pd, pki, pkf, n_agents, hint[H.POLICY])
@@ -860,9 +880,10 @@ def run_lanes(ep, sd, pd, EKI, SKI, SKF, PKI, PKF, DKI, DKF, U, Z, seed_of, HINT
     cache size at the end) and logs into ``OUT_*[l]``. The episode is held by reference
     (:mod:`.refs`)."""
     ep = EpRef(ep.R, ep.TOK, ep.AG, ep.TD_OFF, ep.TD_VAL, ep.CALL_LAT, ep.OUTPC, ep.I, ep.F)
+    bufs = new_buffers(ep.AG.shape[0], HINT, EKI)
     for lane in range(EKI.shape[0]):
         j = new_job(ep, EKI[lane], HINT[lane], U[seed_of[lane]], Z[seed_of[lane]], sd, SKI[lane], SKF[lane],
-                    pd, PKI[lane], PKF[lane], DKI[lane], DKF[lane])
+                    pd, PKI[lane], PKF[lane], DKI[lane], DKF[lane], bufs)
         run_job(j)
         if j.S[S.ERR] == 0 and (P_error(j.ps) != 0 or j.dr.need[0] != 0):
             need(j, H.POLICY)

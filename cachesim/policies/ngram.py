@@ -309,12 +309,14 @@ def score_fn(count, n_conf, n_cand):
 
 @njit
 def alloc(pd, ki, kf, n_agents, hint):
-    """Fresh caches from the warm start, with room for ``hint`` learned entries."""
+    """Fresh caches from the warm start, with room for ``hint`` learned entries. The pool's rows
+    past the seeded ones are not zeroed (zeroing them was a sixth of a short replay): a row is
+    read only once :func:`_add` has written it in full."""
     nf = pd.M.shape[1]
     size = pd.n_seeded + max(hint, 0)
-    ei = np.zeros((size, N_E), dtype=np.int64)
-    lo = np.zeros((size, nf), dtype=np.int64)
-    hi = np.zeros((size, nf), dtype=np.int64)
+    ei = np.empty((size, N_E), dtype=np.int64)
+    lo = np.empty((size, nf), dtype=np.int64)
+    hi = np.empty((size, nf), dtype=np.int64)
     head = np.full((pd.n_caches, pd.mod), -1, dtype=np.int64)
     n = np.zeros(pd.n_caches, dtype=np.int64)
     T = pd.n_types
@@ -332,6 +334,8 @@ def alloc(pd, ki, kf, n_agents, hint):
             ctx = pd.seed_ctx[j]
             ei[e, E_NEXT] = pd.seed_next[j]
             ei[e, E_COUNT] = pd.seed_count[j]
+            ei[e, E_LAST] = 0
+            ei[e, E_USES] = 0
             ei[e, E_OBS] = SEEDED
             ei[e, E_LINK] = -1
             for i in range(nf):

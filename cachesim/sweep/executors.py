@@ -24,7 +24,7 @@ import signal
 import threading
 import time
 from collections.abc import Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from typing import Any, Protocol
 
 from cachesim.errors import ConfigError
@@ -136,14 +136,13 @@ class LocalExecutor:
         pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=_context(),
                                    initializer=_worker_init, initargs=(os.getpid(),))
         futures: list[Future[TaskResult]] = [pool.submit(run_task, t) for t in tasks]
-        pending = set(futures)
         try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    yield f.result()
+            # as_completed waits on each future once; a wait() per result re-arms every
+            # pending one (quadratic: 2 s of the main process's CPU over 948 tasks).
+            for f in as_completed(futures):
+                yield f.result()
         finally:
-            for f in pending:
+            for f in futures:
                 f.cancel()
             pool.shutdown(wait=True, cancel_futures=True)
 

@@ -84,9 +84,9 @@ def run_sweep(sweep: SweepPlan | str | os.PathLike[str], out: str | os.PathLike[
     """
     expect("sweep", sweep, (SweepPlan, *PATH), "a SweepPlan or a sweep file path")
     expect("out", out, (*PATH, type(None)), "a results folder path or None")
+    if isinstance(executor, str):
+        prestart(executor, workers)
     if not isinstance(sweep, SweepPlan):
-        if isinstance(executor, str):
-            prestart(executor, workers)
         sweep = load_sweep(sweep)
     plan = sweep
     out_dir = Path(out) if out is not None else default_out(plan)
@@ -147,7 +147,13 @@ def trial_schema(trials: list[Trial]) -> dict[str, pl.DataType]:
     differently by two trials gets the type that holds both): reserved in the results folder so
     every part has them all, null where a knob does not apply."""
     out: dict[str, pl.DataType] = {}
-    for name, dtype in sorted({(name, dtype) for t in trials for name, _, dtype in t.columns}):
+    pairs: set[tuple[str, str]] = set()
+    seen: set[str] = set()
+    for t in trials:
+        if t.config_id not in seen:  # a configuration's columns are typed alike on every corpus and seed
+            seen.add(t.config_id)
+            pairs.update((name, dtype) for name, _, dtype in t.columns)
+    for name, dtype in sorted(pairs):
         out = unify_schemas(out, {name: DTYPES[dtype]}) if name in out else {**out, name: DTYPES[dtype]}
     return out
 

@@ -17,7 +17,7 @@ import pickle
 from collections import OrderedDict
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import polars as pl
@@ -61,9 +61,9 @@ class CorpusRef:
     """Each trace file's sha256 when the sweep was planned (:attr:`cachesim.sweep.config.Corpus.digests`)."""
 
 
-@dataclass(frozen=True)
-class TrialTask:
-    """One trial, resolved: configs, warm start and the columns its rows carry."""
+class TrialTask(NamedTuple):
+    """One trial, resolved: configs, warm start and the columns its rows carry (a named tuple:
+    a sweep makes one per trial and sends them all to workers, 120,000 in the moonshot)."""
 
     id: str
     strategy: Any
