@@ -339,10 +339,13 @@ class LaneSet:
 class _Episodic:
     """The distinct strategy configs of a lane set whose module has ``episode_canonical``
     (a strategy's knobs resolved for one episode: two lanes equal after it replay that episode
-    the same), with that hook, and for each lane its strategy's index among them (-1: no hook)
-    and the index of the rest of its key among the lanes'."""
+    the same), with that hook and each one's key among an episode's kept values (hashed once:
+    hashing a config hashes every knob, and a sweep worker looks each one up on every episode
+    of every task), and for each lane its strategy's index among them (-1: no hook) and the
+    index of the rest of its key among the lanes'."""
 
     strategies: tuple[Any, ...]
+    keys: tuple[_PlanKey, ...]
     hooks: tuple[Callable[[Any, EpisodeData], Any], ...]
     strategy_of: tuple[int, ...]
     rest_of: tuple[int, ...]
@@ -365,7 +368,8 @@ class _Episodic:
                     fns.append(h)
                 sid.append(k)
             rid.append(rests.setdefault(_lane_key(ln)[1:], len(rests)))
-        return cls(tuple(strategies), tuple(fns), tuple(sid), tuple(rid))
+        return cls(tuple(strategies), tuple(_canonical(_PlanKey(("episode_canonical", c))) for c in strategies),
+                   tuple(fns), tuple(sid), tuple(rid))
 
 
 def _episode_alias(data: EpisodeData, ls: LaneSet) -> list[int] | None:
@@ -376,8 +380,9 @@ def _episode_alias(data: EpisodeData, ls: LaneSet) -> list[int] | None:
     if ep is None:
         return None
     canon: dict[Any, int] = {}
-    cid = [canon.setdefault(_memo(data, ("episode_canonical", s), lambda s=s, h=h: h(s, data)), len(canon))
-           for s, h in zip(ep.strategies, ep.hooks, strict=True)]
+    cid = [canon.setdefault(_memo(data, key, lambda s=s, h=h: _canonical(_PlanKey(("canonical", h(s, data))))),
+                            len(canon))
+           for s, key, h in zip(ep.strategies, ep.keys, ep.hooks, strict=True)]
     if len(canon) == len(cid):
         return None
     first: dict[tuple, int] = {}

@@ -28,6 +28,7 @@ from typing import Any
 
 import polars as pl
 
+from cachesim.bounded import memo
 from cachesim.errors import ConfigError
 
 PART_PREFIX = "part-"
@@ -206,16 +207,23 @@ class PartSink:
     schema: tuple[tuple[str, pl.DataType], ...]
 
 
+_TARGETS: dict[tuple, dict[str, pl.DataType]] = {}
+_TARGETS_KEPT = 64
+"""A worker's part schemas by (folder schema, rows' schema): each task's rows have the same
+columns, and unifying them with polars each time was 7 ms a task."""
+
+
 def stage(sink: PartSink, rows: pl.DataFrame) -> tuple[Path, dict[str, pl.DataType]]:
     """Write ``rows`` for :meth:`ResultStore.adopt`, in the folder's schema widened by their own
     columns, under a temporary name of the folder (a run that stops before adopting it leaves
     it to the next run's :meth:`ResultStore.lock`, which removes it): the part is then written
     where its rows were computed instead of being sent to the process that holds the folder.
     Returns the file and its schema."""
-    target = ordered(unify_schemas(dict(sink.schema), rows.schema))
+    key = (sink.schema, tuple(rows.schema.items()))
+    target = memo(_TARGETS, key, lambda: ordered(unify_schemas(dict(sink.schema), rows.schema)), _TARGETS_KEPT)
     path = Path(sink.folder) / f"{STAGED_PREFIX}{uuid.uuid4().hex}{PART_SUFFIX}"
     _write_file(path, conform(rows, target))
-    return path, target
+    return path, dict(target)
 
 
 def _write_file(path: Path, rows: pl.DataFrame) -> None:
