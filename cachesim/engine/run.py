@@ -380,8 +380,7 @@ def _episode_alias(data: EpisodeData, ls: LaneSet) -> list[int] | None:
     if ep is None:
         return None
     canon: dict[Any, int] = {}
-    cid = [canon.setdefault(_memo(data, key, lambda s=s, h=h: _canonical(_PlanKey(("canonical", h(s, data))))),
-                            len(canon))
+    cid = [canon.setdefault(_memo(data, key, lambda s=s, h=h: _PlanKey(("canonical", h(s, data)))), len(canon))
            for s, key, h in zip(ep.strategies, ep.keys, ep.hooks, strict=True)]
     if len(canon) == len(cid):
         return None
