@@ -139,6 +139,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from cachesim.bounded import memo
 from cachesim.engine.layout import (
     ACTIVE,
     BLOCKED,
@@ -414,16 +415,27 @@ def episode_canonical(cfg: AgenticCacheStrategyConfig, data) -> AgenticCacheStra
     the updater is not periodic there (the trace's loop model queries back to back, or at its
     decisions). Configurations equal after it replay this episode once: on episodes whose plans
     last a step, ten period factors from 0.5 to 5 are five periods."""
+    loop = data.info.loop if cfg.loop == "trace" else cfg.loop
+    return memo(_EPISODE_CANONICAL, (cfg, loop, data.median_dur), lambda: _episode_canonical(cfg, loop, data.median_dur),
+                _EPISODE_CANONICAL_KEPT)
+
+
+_EPISODE_CANONICAL: dict = {}
+_EPISODE_CANONICAL_KEPT = 4096
+"""Kept :func:`episode_canonical` forms: they depend on the episode only through its loop model
+and median plan duration, so a sweep resolves each configuration once per such pair rather than
+validating a new copy on every episode."""
+
+
+def _episode_canonical(cfg: AgenticCacheStrategyConfig, loop: str, md: float) -> AgenticCacheStrategyConfig:
     cfg = canonical(cfg)
     if not _updating_cfg(cfg):
         return cfg
-    loop = data.info.loop if cfg.loop == "trace" else cfg.loop
     updater = cfg.updater if cfg.updater != "loop" else LOOP_DEFAULTS[loop][LOOP_KNOBS.index("updater")]
     if updater != "periodic":
         return replace(cfg, query_period=None, period_factor=AgenticCacheStrategyConfig.period_factor)
     period = cfg.query_period
     if period is None:
-        md = data.median_dur
         period = max(1, round(cfg.period_factor * md)) if md > 0 else 1
     return replace(cfg, query_period=period, period_factor=AgenticCacheStrategyConfig.period_factor)
 

@@ -41,11 +41,12 @@ from cachesim.sweep.worker import (
 TASKS_PER_WORKER = 4
 """Tasks per worker when episodes are kept decoded: enough to balance the load, few enough that
 the per-task cost (results sent back, a part written) stays small."""
-MAX_CHUNK = 128
-"""Trials per task at most when episodes are kept decoded (what a kill can lose per worker; a
-second or two of replay on the paper corpus). Each task's rows are one Parquet part, and each
-task has a fixed cost (sending it and its rows, writing the part): 32 made the moonshot's
-120,000 trials 3,750 parts."""
+MAX_CHUNK = 512
+"""Trials per task at most when episodes are kept decoded (what a kill can lose per worker: a
+few seconds of replay on the paper corpus). Each task's rows are one Parquet part, and each task
+has a fixed cost (its lane set, each episode's prepared kernel calls for it, its part): with 128
+the moonshot's 120,000 trials were 948 tasks, and one worker's share of the same trials ran in
+1.12-1.14 times the time it takes in tasks of 512 (2026-12-25)."""
 MAX_STREAM_CHUNK = 64
 """Trials per task at most when streaming (each task decodes its corpus once)."""
 
