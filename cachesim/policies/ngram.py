@@ -48,7 +48,10 @@ namedtuple argument it reads, and in a function with branches as many as a looku
 reference-count pruning fails, which cost 5-8 times the lookup itself. And the hooks stay small
 enough for the compiler to inline them into the caller, doing rare work (a new entry, an
 eviction, widening ranges) in helpers that take only the arrays they need: a call that is not
-inlined passes every field of every array of its namedtuple arguments.
+inlined passes every field of every array of its namedtuple arguments. The lookup
+(:func:`predict`) is too large for the compiler's own inlining, so numba inlines it
+(``inline="always"``): called, 57 % of the deciding function's own time in a moonshot task went to
+copying its arguments, and its tasks' kernel took 1.08 times as long (2026-12-25).
 """
 
 from __future__ import annotations
@@ -380,7 +383,7 @@ def error(ps):
     return ps.s[S_ERR]
 
 
-@njit(_nrt=False)
+@njit(_nrt=False, inline="always")
 def predict(ps, pd, ki, kf, dr, a, ctx, row, exclude, relax, fast):
     """The best admitted, executable entry of ``ctx`` for decision ``row`` (types in the bit
     mask ``exclude`` are not candidates): its plan type, or -1 (a miss). ``relax``
