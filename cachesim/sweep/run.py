@@ -46,7 +46,7 @@ MAX_CHUNK = 512
 few seconds of replay on the paper corpus). Each task's rows are one Parquet part, and each task
 has a fixed cost (its lane set, each episode's prepared kernel calls for it, its part): with 128
 the moonshot's 120,000 trials were 948 tasks, and one worker's share of the same trials ran in
-1.12-1.14 times the time it takes in tasks of 512 (2026-12-25)."""
+1.06-1.09 times the time it takes in tasks of 512 (2026-12-25)."""
 MAX_STREAM_CHUNK = 64
 """Trials per task at most when streaming (each task decodes its corpus once)."""
 
