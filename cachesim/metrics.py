@@ -1,4 +1,4 @@
-"""Metrics of a replay, computed from the engine's result arrays (:class:`cachesim.engine.JobResult`).
+"""Metrics of replays, computed from the engine's result arrays (:class:`cachesim.engine.LaneResults`).
 
 Definitions (``docs/model.md`` states them in prose):
 
@@ -29,17 +29,16 @@ polars frames are built only when read.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import cached_property
-from itertools import accumulate
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import polars as pl
 
 from cachesim.engine.layout import END_NAMES, EXTRA_COUNTERS, K_WAIT, KIND_NAMES, C, S
-from cachesim.engine.run import JobResult
+from cachesim.engine.run import JobResult, LaneResults
 from cachesim.episode_data import US
 from cachesim.errors import ConfigError
 from cachesim.pricing import PriceTable
@@ -62,15 +61,35 @@ def _div(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _check_counters(c: np.ndarray, ep_of: np.ndarray, results: Sequence[JobResult]) -> None:
+def _check_counters(c: np.ndarray, ep_of: np.ndarray, episode_of: Callable[[int], str]) -> None:
     """Every counter is a count, a number of tokens or of microseconds, so a negative one means
     64-bit arithmetic wrapped (inputs beyond the format's bounds or a delay model's): refuse it
-    rather than report a wrong number."""
+    rather than report a wrong number (``ep_of``: each counter row's replay, ``episode_of``: a
+    replay's episode id)."""
     if c.size and c.min() < 0:
         row, col = map(int, np.argwhere(c < 0)[0])
-        episode = results[int(ep_of[row])].data.info.episode_id
-        raise ConfigError(f"episode {episode!r}: the replay's {C(col).name.lower()} counter overflowed "
-                          f"({int(c[row, col])}); the trace or the delay model's parameters are out of range")
+        raise ConfigError(f"episode {episode_of(int(ep_of[row]))!r}: the replay's {C(col).name.lower()} counter "
+                          f"overflowed ({int(c[row, col])}); the trace or the delay model's parameters are out of range")
+
+
+def _sum_runs(x: np.ndarray, starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Rows ``starts[i]`` to ``starts[i] + lengths[i]`` of ``x`` summed for each ``i``, one row
+    after the other (the order ``np.add.reduceat`` adds them in, so floats round the same), for
+    all the runs of one length at once."""
+    out = np.zeros((len(starts), x.shape[1]), dtype=x.dtype)
+    if len(starts) and lengths.min() == lengths.max() == 1:
+        out[:] = x[starts]
+        return out
+    for n in np.unique(lengths).tolist():
+        if n == 0:
+            continue
+        idx = np.flatnonzero(lengths == n)
+        at = starts[idx]
+        acc = x[at]
+        for k in range(1, n):
+            acc += x[at + k]
+        out[idx] = acc
+    return out
 
 
 _END_US, _END_STEP = int(S.END_US), int(S.END_STEP)
@@ -83,138 +102,150 @@ assert (_K.OUT_TOK_TARGET, _K.IN_TOK_DRAFT, _K.OUT_TOK_DRAFT) == tuple(_K.IN_TOK
 
 def _static(data: Any) -> tuple:
     """What the metrics read of an episode, whatever was replayed: agents, reference decisions
-    per agent, the success rule's inputs, the trace's own score and the reference decisions of
-    the episode (kept with the episode)."""
+    per agent, the success rule's inputs, the trace's own score, the reference decisions of
+    the episode, seconds per step, id and benchmark (kept with the episode)."""
     hit = data._views.get("metrics")
     if hit is None:
         info = data.info
         ref_dec = np.asarray(data.agent_hi, dtype=np.int64) - np.asarray(data.agent_lo, dtype=np.int64)
         hit = data._views["metrics"] = (
             data.n_agents, ref_dec, bool(data.fraction_success), info.subgoals_total, data.subgoals_ref,
-            bool(data.reaches_goal), float(info.score), int(ref_dec.sum()))
+            bool(data.reaches_goal), float(info.score), int(ref_dec.sum()), data.sps_us, info.episode_id,
+            info.benchmark)
     return hit
 
 
+class _Episodes(NamedTuple):
+    """:func:`_static` of a list of episodes, as arrays (``ref_dec``: over their agents)."""
+
+    n_agents: np.ndarray
+    ref_dec: np.ndarray
+    fraction: np.ndarray
+    total: np.ndarray
+    ref: np.ndarray
+    reaches: np.ndarray
+    score: np.ndarray
+    rows: np.ndarray
+    sps: np.ndarray
+    ids: list[str]
+    benchmarks: list[str]
+
+    @classmethod
+    def of(cls, datas: Sequence[Any]) -> _Episodes:
+        st = [_static(d) for d in datas]
+        col = list(zip(*st, strict=True)) if st else [()] * 11
+        i64 = np.int64
+        return cls(np.array(col[0], dtype=i64),
+                   np.concatenate(col[1]) if st else np.zeros(0, dtype=i64),
+                   np.array(col[2], dtype=bool), np.array(col[3], dtype=i64), np.array(col[4], dtype=i64),
+                   np.array(col[5], dtype=bool), np.array(col[6], dtype=np.float64), np.array(col[7], dtype=i64),
+                   np.array(col[8], dtype=i64), list(col[9]), list(col[10]))
+
+
 class Metrics:
-    """The metrics of one configuration over a list of episodes (one :class:`JobResult` each,
-    in episode order): ``agent`` columns (one row per episode and agent), ``episode`` columns,
-    and ``totals``."""
+    """The metrics of replays (:class:`~cachesim.engine.LaneResults`, or one configuration's
+    :class:`JobResult` per episode, in episode order): ``agent`` columns (one row per replay and
+    agent), ``episode`` columns (one row per replay: lane by lane, each lane's episodes in
+    order), and ``totals`` over every replay."""
 
-    def __init__(self, results: Sequence[JobResult], prices: PriceTable) -> None:
-        self.results = rs = list(results)
-        n = len(rs)
-        statics = [_static(r.data) for r in rs]
-        n_ag = [st[0] for st in statics]
-        if n:
-            c = np.concatenate([r.c for r in rs]) if n > 1 else rs[0].c
-            s_all = (np.concatenate([r.s for r in rs]) if n > 1 else rs[0].s).reshape(n, -1)
-        else:
-            c = np.zeros((0, len(C)), dtype=np.int64)
-            s_all = np.zeros((0, len(S)), dtype=np.int64)
-        ep_of = np.repeat(np.arange(n), n_ag)
-        self.ep_of = ep_of
-        _check_counters(c, ep_of, rs)
+    def __init__(self, results: LaneResults | Sequence[JobResult], prices: PriceTable) -> None:
+        res = results if isinstance(results, LaneResults) else LaneResults.of_jobs(results)
+        self.res = res
+        self.eps = eps = _Episodes.of(res.datas)
+        n_e = len(res.datas)
+        self.n = n = res.n_lanes * n_e
+        self.ep_row = ep_row = np.tile(np.arange(n_e, dtype=np.int64), res.n_lanes)
+        """Each replay's episode (its index in ``res.datas``)."""
+        self._n_ag = n_ag = eps.n_agents[ep_row]
+        self.ep_of = ep_of = np.repeat(np.arange(n, dtype=np.int64), n_ag)
+        """Each agent row's replay."""
+        c = res.c
+        _check_counters(c, ep_of, lambda row: res.datas[int(ep_row[row])].info.episode_id)
         rate: dict[str, tuple[float, float]] = {}
-        per_m: dict[tuple[str, str], tuple[float, float, float, float]] = {}
-        rates = []
-        for r in rs:
-            p = per_m.get(r.models)
-            if p is None:
-                for name in r.models:
-                    if name not in rate:
-                        rate[name] = (prices.cost_usd(name, 1_000_000, 0), prices.cost_usd(name, 0, 1_000_000))
-                p = per_m[r.models] = (*rate[r.models[0]], *rate[r.models[1]])
-            rates.append(p)
+        per_model = []
+        for models in res.models:
+            for name in models:
+                if name not in rate:
+                    rate[name] = (prices.cost_usd(name, 1_000_000, 0), prices.cost_usd(name, 0, 1_000_000))
+            per_model.append((*rate[models[0]], *rate[models[1]]))
         # cost of each agent: (target tokens x rates) / 1e6 + (draft tokens x rates) / 1e6
-        x = c[:, _TOK] * (np.array(rates, dtype=np.float64).reshape(n, 4)[ep_of] if len(set(rates)) > 1 or n == 0
-                          else np.array(rates[0], dtype=np.float64))
-        cost = (x[:, 0] + x[:, 1]) / 1e6 + (x[:, 2] + x[:, 3]) / 1e6
-        self._c = c
-        self._cost = cost
-        self._s = s_all
-        self._ends = s_all[:, _END_US:_END_STEP + 1]
-        self._steps_ep = np.maximum(s_all[:, _END_STEP], 0)
-        self._eb = np.array([r.entry_bytes for r in rs], dtype=np.int64)
-        self._n_ag = n_ag
-        self._statics = statics
-        self.totals = _aggregate(self._core(n_ag), n, self._sums)
-        self._core_cols: dict[str, Any] | None = None
-
-    @property
-    def _ref_dec(self) -> np.ndarray:
-        return np.concatenate([st[1] for st in self._statics]) if self._statics else np.zeros(0, dtype=np.int64)
-
-    def _core(self, n_ag: list[int]) -> dict[str, Any]:
-        """The sums per episode that the totals need, from one sum of the counters per episode
-        (integers: exact in any order) and the float columns summed as before; the other
-        episode columns are built from them when first read (:attr:`episode`)."""
-        n = len(self.results)
-        c = self._c
-        if n:
-            starts = np.array(list(accumulate(n_ag[:-1], initial=0)), dtype=np.int64)
-            sc = np.add.reduceat(c, starts, axis=0)
-            misses = c[:, _K.MISS]
-            f = np.empty((c.shape[0], 3), dtype=np.float64)
-            f[:, 0] = self._cost
-            np.divide(c[:, _K.WAIT_US], US, out=f[:, 1])
-            f[:, 2] = _div(c[:, _K.MISS_WAIT_US] / US, misses) * misses
-            floats = np.add.reduceat(f, starts, axis=0)
+        if len(set(per_model)) > 1:
+            rates = np.array(per_model, dtype=np.float64)[res.model][ep_of]
         else:
-            sc = np.zeros((0, len(C)), dtype=np.int64)
-            floats = np.zeros((0, 3))
-        fp = np.empty((n, 2), dtype=np.int64)
-        fp[:, 0] = sc[:, _K.ENTRIES] * self._eb
-        fp[:, 1] = [st[7] for st in self._statics]
+            rates = np.array(per_model[0] if per_model else (0.0,) * 4, dtype=np.float64)
+        x = c[:, _TOK] * rates
+        self._cost = (x[:, 0] + x[:, 1]) / 1e6 + (x[:, 2] + x[:, 3]) / 1e6
+        self._c = c
+        self._s = res.s
+        self._steps_ep = np.maximum(res.s[:, _END_STEP], 0)
+        self._eb = res.entry_bytes
+        self._starts = np.concatenate([[0], np.cumsum(n_ag)[:-1]]).astype(np.int64) if n else np.zeros(0, np.int64)
+
+    @cached_property
+    def totals(self) -> dict[str, Any]:
+        """Totals over every replay (:func:`aggregate`)."""
+        return _aggregate(self._core, self.n, self._sums)
+
+    @cached_property
+    def _parts(self) -> tuple:
+        """The sums of each replay's agent rows: counters (integers: exact in any order) and the
+        float columns (cost, wait, wait per miss x misses), summed in agent order."""
+        c = self._c
+        sc = _sum_runs(c, self._starts, self._n_ag)
+        misses = c[:, _K.MISS]
+        f = np.empty((c.shape[0], 3), dtype=np.float64)
+        f[:, 0] = self._cost
+        np.divide(c[:, _K.WAIT_US], US, out=f[:, 1])
+        f[:, 2] = _div(c[:, _K.MISS_WAIT_US] / US, misses) * misses
+        floats = _sum_runs(f, self._starts, self._n_ag)
+        fp = sc[:, _K.ENTRIES] * self._eb
+        return sc, fp, floats, self._s[:, _END_US], self._s[:, _END_STEP]
+
+    @cached_property
+    def _sums(self) -> dict[str, int]:
+        sc, fp, _, _, end_step = self._parts
         tot = sc.sum(axis=0).tolist()
-        end_us = self._ends[:, 0]
-        end_step = self._ends[:, 1].tolist()
         sums = {"decisions": tot[_K.DECISIONS], "hits": tot[_K.RIGHT] + tot[_K.WRONG], "right_hits": tot[_K.RIGHT],
                 "wrong_hits": tot[_K.WRONG], "misses": tot[_K.MISS], "llm_calls": tot[_K.CALLS],
                 "input_tokens": tot[_K.IN_TOK_TARGET] + tot[_K.IN_TOK_DRAFT],
                 "output_tokens": tot[_K.OUT_TOK_TARGET] + tot[_K.OUT_TOK_DRAFT], "right_steps": tot[_K.RIGHT_STEPS],
                 "wasted_steps": tot[_K.WRONG_STEPS], "subgoals": tot[_K.SUBGOALS], "cache_entries": tot[_K.ENTRIES],
-                "footprint_bytes": int(fp[:, 0].sum()), "steps": sum(end_step)}
+                "footprint_bytes": int(fp.sum()), "steps": int(end_step.sum())}
         for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
             sums[k] = tot[ci]
-        self._sums = sums
-        success = []
-        for cr, done, st in zip(sc[:, _K.SUBGOALS].tolist(), sc[:, _K.ROWS_DONE].tolist(), self._statics, strict=True):
-            _, _, fraction, total, ref, reaches, _, rows = st
-            if fraction:
-                success.append(cr / total if total else 0.0)
-            else:
-                complete = cr >= ref and (ref > 0 or rows - done == 0)
-                success.append(1.0 if (reaches and complete) else 0.0)
-        self._parts = (sc, fp, floats, end_us, end_step)
-        self._success = success
+        return sums
+
+    @cached_property
+    def _success(self) -> np.ndarray:
+        """Each replay's success under its episode's rule (see the module docstring)."""
+        sc = self._parts[0]
+        e = self.eps
+        row = self.ep_row
+        cr, done = sc[:, _K.SUBGOALS], sc[:, _K.ROWS_DONE]
+        total, ref, rows = e.total[row], e.ref[row], e.rows[row]
+        fraction = _div(cr.astype(np.float64), total.astype(np.float64))
+        complete = (cr >= ref) & ((ref > 0) | (rows - done == 0))
+        return np.where(e.fraction[row], fraction, np.where(e.reaches[row] & complete, 1.0, 0.0))
+
+    @cached_property
+    def _core(self) -> dict[str, Any]:
+        """The episode columns the totals are computed from."""
+        sc, _, floats, end_us, _ = self._parts
         misses = sc[:, _K.MISS]
         return {
-            "success": success,
-            "latency_s": (end_us / US).tolist(),
-            "reference_success": [st[6] for st in self._statics],
-            "cost_usd": floats[:, 0].tolist(),
-            "wait_s": floats[:, 1].tolist(),
-            "fallback_wait_s": (_div(floats[:, 2], misses) * misses).tolist(),
+            "success": self._success,
+            "latency_s": end_us / US,
+            "reference_success": self.eps.score[self.ep_row],
+            "cost_usd": floats[:, 0],
+            "wait_s": floats[:, 1],
+            "misses": misses,
+            "fallback_wait_s": _div(floats[:, 2], misses) * misses,
+            "fallback_latency_s": _div(floats[:, 2], misses),
         }
-
-    def _episode_core(self) -> dict[str, Any]:
-        """The episode columns the totals are computed from, as arrays (built when first read)."""
-        if self._core_cols is None:
-            sc, _, floats, end_us, _ = self._parts
-            self._core_cols = {
-                "success": np.array(self._success, dtype=np.float64),
-                "latency_s": end_us / US,
-                "reference_success": np.array([st[6] for st in self._statics], dtype=np.float64),
-                "cost_usd": floats[:, 0],
-                "wait_s": floats[:, 1],
-                "misses": sc[:, _K.MISS],
-                "fallback_latency_s": _div(floats[:, 2], sc[:, _K.MISS]),
-            }
-        return self._core_cols
 
     @cached_property
     def agent(self) -> dict[str, Any]:
-        """One row per episode and agent (built when first read: totals and episode columns
+        """One row per replay and agent (built when first read: totals and episode columns
         come from the counters directly)."""
         c, ep_of, eb = self._c, self.ep_of, self._eb
         hits = c[:, C.RIGHT] + c[:, C.WRONG]
@@ -237,7 +268,7 @@ class Metrics:
             "undo_steps": c[:, C.UNDO_STEPS],
             "accuracy": _div((c[:, C.RIGHT_STEPS] - c[:, C.WRONG_STEPS]).astype(np.float64), self._steps_ep[ep_of]),
             "subgoals": c[:, C.SUBGOALS],
-            "reference_decisions": self._ref_dec,
+            "reference_decisions": np.tile(self.eps.ref_dec, self.res.n_lanes),
             "reference_done": c[:, C.ROWS_DONE],
             "cache_entries": c[:, C.ENTRIES],
             "cache_entries_max": c[:, C.ENTRIES_MAX],
@@ -250,11 +281,11 @@ class Metrics:
 
     @cached_property
     def episode(self) -> dict[str, Any]:
-        """One row per episode: the sums of the agent columns and the episode's own."""
-        n = len(self.results)
-        n_ag = self._n_ag
+        """One row per replay: the sums of the agent columns and the episode's own."""
+        n = self.n
         sc, fp, floats, end_us, end_step = self._parts
-        core = self._episode_core()
+        core = self._core
+        row = self.ep_row
         col = {
             "decisions": sc[:, C.DECISIONS],
             "hits": sc[:, C.RIGHT] + sc[:, C.WRONG],
@@ -268,19 +299,18 @@ class Metrics:
             "wasted_steps": sc[:, C.WRONG_STEPS],
             "subgoals": sc[:, C.SUBGOALS],
             "cache_entries": sc[:, C.ENTRIES],
-            "footprint_bytes": fp[:, 0],
+            "footprint_bytes": fp,
         }
         for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
             col[k] = sc[:, ci]
-        sps = np.array([r.data.sps_us for r in self.results], dtype=np.int64)
         e: dict[str, Any] = {
             "episode": np.arange(n, dtype=np.int64),
-            "episode_id": [r.data.info.episode_id for r in self.results],
-            "benchmark": [r.data.info.benchmark for r in self.results],
-            "agents": np.array(n_ag, dtype=np.int64),
-            "steps": np.array(end_step, dtype=np.int64),
+            "episode_id": pl.Series("episode_id", self.eps.ids, dtype=pl.String).gather(row),
+            "benchmark": pl.Series("benchmark", self.eps.benchmarks, dtype=pl.String).gather(row),
+            "agents": self._n_ag,
+            "steps": end_step.astype(np.int64),
             "latency_s": core["latency_s"],
-            "paused_s": np.maximum(0.0, (end_us - self._steps_ep * sps) / US),
+            "paused_s": np.maximum(0.0, (end_us - self._steps_ep * self.eps.sps[row]) / US),
             "budget_exhausted": self._s[:, S.BY_BUDGET] != 0,
             "success": core["success"],
             "reference_success": core["reference_success"],
@@ -294,32 +324,35 @@ class Metrics:
         return e
 
     def agent_frame(self) -> pl.DataFrame:
-        if not self.results:
+        if not self.n:
             return pl.DataFrame()
-        ids = [ag.id for r in self.results for ag in r.data.info.agents]
-        roles = [ag.role for r in self.results for ag in r.data.info.agents]
-        eid = [r.data.info.episode_id for r in self.results]
-        cols = {"episode": self.agent["episode"], "episode_id": [eid[i] for i in self.ep_of], "agent": ids,
-                "role": roles}
+        datas = [self.res.datas[e] for e in self.ep_row.tolist()]
+        ids = [ag.id for d in datas for ag in d.info.agents]
+        roles = [ag.role for d in datas for ag in d.info.agents]
+        eid = self.episode["episode_id"]
+        cols = {"episode": self.agent["episode"], "episode_id": eid.gather(self.ep_of), "agent": ids, "role": roles}
         cols.update({k: v for k, v in self.agent.items() if k != "episode"})
         return pl.DataFrame(cols)
 
     def episode_frame(self) -> pl.DataFrame:
-        return pl.DataFrame(self.episode) if self.results else pl.DataFrame()
+        return pl.DataFrame(self.episode) if self.n else pl.DataFrame()
 
     def events_frame(self) -> pl.DataFrame:
         """One row per decision (and per speculation wait)."""
+        if self.res.ev is None:
+            return _empty_events()
         parts = []
-        for i, r in enumerate(self.results):
-            ev = r.ev
-            info = r.data.info
+        for i, e in enumerate(self.ep_row.tolist()):
+            ev = self.res.ev[i]
+            data = self.res.datas[e]
+            info = data.info
             types = np.array([*info.plan_types, None], dtype=object)
             agents = np.array(info.agent_ids, dtype=object)
-            ptype = np.asarray(r.data.ptype, dtype=np.int64)
+            ptype = np.asarray(data.ptype, dtype=np.int64)
             a = ev[:, 0]
             kind = ev[:, 2]
             seq = np.zeros(ev.shape[0], dtype=np.int64)
-            for k in range(r.c.shape[0]):
+            for k in range(data.n_agents):
                 m = a == k
                 dec = (kind[m] != K_WAIT).astype(np.int64)
                 seq[m] = np.cumsum(dec) - dec
@@ -343,10 +376,12 @@ class Metrics:
         """One row per executed plan (undo periods as ``(undo)``); ``row``: the reference decision
         a right plan served (the pending one, unless it served a later one out of order), else the
         decision pending while it ran."""
+        if self.res.pl is None:
+            return _empty_plans()
         parts = []
-        for i, r in enumerate(self.results):
-            p = r.pl
-            info = r.data.info
+        for i, e in enumerate(self.ep_row.tolist()):
+            p = self.res.pl[i]
+            info = self.res.datas[e].info
             types = np.array([*info.plan_types, UNDO], dtype=object)
             agents = np.array(info.agent_ids, dtype=object)
             parts.append(pl.DataFrame({

@@ -26,7 +26,7 @@ import polars as pl
 from cachesim.argcheck import expect, expect_items
 from cachesim.bounded import remember
 from cachesim.delay import DELAYS, delay_config
-from cachesim.engine import EngineConfig, JobResult, Lane, LaneSet, replay_episodes
+from cachesim.engine import EngineConfig, JobResult, Lane, LaneResults, LaneSet, replay_results
 from cachesim.episode_data import EpisodeData
 from cachesim.errors import ConfigError
 from cachesim.metrics import Metrics, accuracy_over_steps
@@ -193,8 +193,8 @@ def lane_config(lane: Lane, prices: PriceTable, episodes: list[str]) -> dict[str
     }
 
 
-def result_of(lane: Lane, results: list[JobResult], prices: PriceTable) -> Result:
-    """The :class:`Result` of one lane from its per-episode engine results."""
+def result_of(lane: Lane, results: LaneResults | list[JobResult], prices: PriceTable) -> Result:
+    """The :class:`Result` of one lane from its engine results (one lane's, or one per episode)."""
     m = Metrics(results, prices)
     record = lane.engine.record_events
     return Result(
@@ -204,7 +204,7 @@ def result_of(lane: Lane, results: list[JobResult], prices: PriceTable) -> Resul
         totals=m.totals,
         events=m.events_frame if record else pl.DataFrame,
         plans=m.plans_frame if record else pl.DataFrame,
-        config=lambda: lane_config(lane, prices, [r.data.info.episode_id for r in results]),
+        config=lambda: lane_config(lane, prices, [d.info.episode_id for d in m.res.datas]),
     )
 
 
@@ -221,9 +221,8 @@ def replay_many(episodes: EpisodesLike, lanes: list[Lane], *, prices: PriceTable
 def _replay_many(eps: list[Episode], lanes: list[Lane], table: PriceTable, jit: bool | None) -> list[Result]:
     """:func:`replay_many` of episodes and lanes already checked."""
     ls = LaneSet.of(lanes, jit=jit)
-    per_episode = replay_episodes([episode_data(ep) for ep in eps], ls)
-    per_lane: list[list[JobResult]] = [[rs[k] for rs in per_episode] for k in range(len(lanes))]
-    return [result_of(lane, rs, table) for lane, rs in zip(lanes, per_lane, strict=True)]
+    res = replay_results([episode_data(ep) for ep in eps], ls)
+    return [result_of(lane, res.lane(k), table) for k, lane in enumerate(lanes)]
 
 
 _LANES: dict[tuple, tuple[Any, Lane]] = {}

@@ -124,6 +124,7 @@ def test_lanes_whose_periods_are_alike_on_an_episode_replay_it_once(corpus: tupl
     matters. Lanes alike on the episode replay it once and share the result, each what it gives
     alone."""
     from cachesim.engine import LaneSet, replay_episodes
+    from cachesim.engine import run as engine_run
     from cachesim.replay import episode_data
 
     evals, train = corpus
@@ -134,8 +135,11 @@ def test_lanes_whose_periods_are_alike_on_an_episode_replay_it_once(corpus: tupl
              for p in (1.5, 2.0, 2.5, 3.0)]
     lanes += [plan_lane(f"agenticcache:loop=coela,period_factor={p}", None, "lognormal", 0, warm=warm)
               for p in (0.5, 4.0)]
-    (res,) = replay_episodes([data], LaneSet(lanes))
-    assert res[0] is res[1] is res[2] and res[3] is not res[0] and res[4] is res[5] and res[4] is not res[0]
+    ls = LaneSet(lanes)
+    (res,) = replay_episodes([data], ls)
+    plan = engine_run._calls(data, ls)
+    assert plan.alias == [0, 0, 0, 3, 4, 4]
+    assert sorted(i for c in plan.calls for i in c.g.lanes) == [0, 3, 4]
     for lane, r in zip(lanes, res, strict=True):
         ((alone,),) = replay_episodes([data], LaneSet([lane]))
         assert all(np.array_equal(getattr(alone, f), getattr(r, f)) for f in ("s", "c", "ev", "pl"))

@@ -345,8 +345,6 @@ def test_5_delay_parameters_are_bounded(small: Path, delay: str, message: str,
 
 
 def test_5_a_wrapped_counter_is_refused_not_reported() -> None:
-    from types import SimpleNamespace
-
     import numpy as np
 
     from cachesim.engine.layout import C
@@ -354,11 +352,11 @@ def test_5_a_wrapped_counter_is_refused_not_reported() -> None:
     from cachesim.metrics import _check_counters
 
     c = np.zeros((2, len(C)), dtype=np.int64)
-    _check_counters(c, np.array([0, 0]), [])
+    ids = ["e6", "e7"]
+    _check_counters(c, np.array([0, 1]), ids.__getitem__)
     c[1, C.WAIT_US] = -(2 ** 63)
-    result = SimpleNamespace(data=SimpleNamespace(info=SimpleNamespace(episode_id="e7")))
     with pytest.raises(ConfigError, match="episode 'e7': the replay's wait_us counter overflowed"):
-        _check_counters(c, np.array([0, 0]), [result])
+        _check_counters(c, np.array([0, 1]), ids.__getitem__)
 
 
 # -- 10. a killed synth leaves no corpus that looks complete ---------------------------------

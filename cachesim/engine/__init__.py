@@ -12,9 +12,12 @@ from cachesim.engine.run import (
     EngineConfig,
     JobResult,
     Lane,
+    LaneResults,
     LaneSet,
     replay_episodes,
     replay_lanes,
+    replay_results,
 )
 
-__all__ = ["BLOCKING_MODES", "KIND_NAMES", "EngineConfig", "JobResult", "Lane", "LaneSet", "replay_episodes", "replay_lanes"]
+__all__ = ["BLOCKING_MODES", "KIND_NAMES", "EngineConfig", "JobResult", "Lane", "LaneResults", "LaneSet",
+           "replay_episodes", "replay_lanes", "replay_results"]

@@ -17,6 +17,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from itertools import accumulate
 from typing import Any
 
 import numpy as np
@@ -60,6 +61,79 @@ class JobResult:
     pl: np.ndarray
     models: tuple[str, str]
     entry_bytes: int
+
+
+_NO_LOG = {"ev": np.zeros((0, L.EV_COLS), dtype=np.int64), "pl": np.zeros((0, L.PL_COLS), dtype=np.int64)}
+
+
+@dataclass
+class LaneResults:
+    """Every lane's replay of every episode of ``datas``, as stacked arrays: the kernel's outputs,
+    from which :mod:`cachesim.metrics` computes every metric without one object per replay.
+    Row ``k * len(datas) + e`` is lane ``k`` on episode ``e``: its scalars ``s[row]``, its
+    counters ``c[k * A + agent_off[e]:][:n_agents of e]`` (``A``: the agents of all the
+    episodes), its target and draft model ``models[model[row]]``, the bytes of one cache entry
+    ``entry_bytes[row]`` and its decision and plan logs ``ev[row]``, ``pl[row]`` (None: no lane
+    recorded them)."""
+
+    datas: list[EpisodeData]
+    n_lanes: int
+    s: np.ndarray
+    c: np.ndarray
+    model: np.ndarray
+    models: list[tuple[str, str]]
+    entry_bytes: np.ndarray
+    ev: list[np.ndarray] | None = None
+    pl: list[np.ndarray] | None = None
+
+    def __post_init__(self) -> None:
+        self.n_agents = np.array([d.n_agents for d in self.datas], dtype=np.int64)
+        """Agents of each episode."""
+        self.agent_off = [0, *accumulate(self.n_agents.tolist())]
+        """Where each episode's agents start among a lane's counters (the last: their number)."""
+
+    def lane(self, k: int) -> LaneResults:
+        """Lane ``k``'s rows (views of these)."""
+        n, a = len(self.datas), self.agent_off[-1]
+        rows = slice(k * n, (k + 1) * n)
+        return LaneResults(self.datas, 1, self.s[rows], self.c[k * a:(k + 1) * a], self.model[rows], self.models,
+                           self.entry_bytes[rows], None if self.ev is None else self.ev[rows],
+                           None if self.pl is None else self.pl[rows])
+
+    def take_lanes(self, lanes: Sequence[int]) -> LaneResults:
+        """The rows of lanes ``lanes``, in that order, as the lanes of a new value."""
+        n, a = len(self.datas), self.agent_off[-1]
+        idx = np.asarray(lanes, dtype=np.int64)
+        rows = (idx[:, None] * n + np.arange(n)).ravel()
+
+        def logs(x: list[np.ndarray] | None) -> list[np.ndarray] | None:
+            return None if x is None else [x[r] for r in rows.tolist()]
+
+        return LaneResults(self.datas, len(idx), self.s.reshape(-1, n, L.N_S)[idx].reshape(-1, L.N_S),
+                           self.c.reshape(-1, a, L.N_C)[idx].reshape(-1, L.N_C), self.model[rows], self.models,
+                           self.entry_bytes[rows], logs(self.ev), logs(self.pl))
+
+    def job(self, k: int, e: int) -> JobResult:
+        """Lane ``k``'s result on episode ``e``."""
+        n = len(self.datas)
+        row = k * n + e
+        off = k * self.agent_off[-1] + self.agent_off[e]
+        return JobResult(self.datas[e], self.s[row], self.c[off:off + self.datas[e].n_agents],
+                         _NO_LOG["ev"] if self.ev is None else self.ev[row],
+                         _NO_LOG["pl"] if self.pl is None else self.pl[row],
+                         self.models[int(self.model[row])], int(self.entry_bytes[row]))
+
+    @classmethod
+    def of_jobs(cls, results: Sequence[JobResult]) -> LaneResults:
+        """One lane over the episodes of ``results`` (one result each, in order)."""
+        rs = list(results)
+        models: dict[tuple[str, str], int] = {}
+        model = np.array([models.setdefault(r.models, len(models)) for r in rs], dtype=np.int64)
+        return cls([r.data for r in rs], 1,
+                   np.stack([r.s for r in rs]) if rs else np.zeros((0, L.N_S), dtype=np.int64),
+                   np.concatenate([r.c for r in rs]) if rs else np.zeros((0, L.N_C), dtype=np.int64),
+                   model, list(models), np.array([r.entry_bytes for r in rs], dtype=np.int64),
+                   [r.ev for r in rs], [r.pl for r in rs])
 
 
 # ---- per-episode inputs, kept while the episode lives ------------------------------------
@@ -402,23 +476,32 @@ def replay_lanes(data: EpisodeData, lanes: Sequence[Lane] | LaneSet, *, jit: boo
 
 def replay_episodes(datas: Sequence[EpisodeData], lanes: Sequence[Lane] | LaneSet, *,
                     jit: bool | None = None) -> list[list[JobResult]]:
-    """:func:`replay_lanes` of each episode of ``datas`` (one list of lane results each), in one
-    kernel call for all of them where they share a kernel. The prepared call of the same
+    """:func:`replay_lanes` of each episode of ``datas`` (one list of lane results each): the
+    rows of :func:`replay_results`."""
+    res = replay_results(datas, lanes, jit=jit)
+    return [[res.job(k, e) for k in range(res.n_lanes)] for e in range(len(res.datas))]
+
+
+def replay_results(datas: Sequence[EpisodeData], lanes: Sequence[Lane] | LaneSet, *,
+                   jit: bool | None = None) -> LaneResults:
+    """Every lane's replay of each episode of ``datas``, in one kernel call for all of them where
+    they share a kernel, as stacked arrays (:class:`LaneResults`). The prepared call of the same
     episodes and lane set is kept with the first episode, so replaying them again (as a user or
     a benchmark does) only runs the kernel."""
     ls = lanes if isinstance(lanes, LaneSet) else LaneSet.of(lanes, jit=jit)
     datas = list(datas)
     if not datas:
-        return []
+        return LaneResults([], len(ls), np.zeros((0, L.N_S), dtype=np.int64), np.zeros((0, L.N_C), dtype=np.int64),
+                           np.zeros(0, dtype=np.int64), [], np.zeros(0, dtype=np.int64))
     if ls.distinct is not None:
-        return [[res[k] for k in ls.alias] for res in replay_episodes(datas, ls.distinct)]
+        return replay_results(datas, ls.distinct).take_lanes(ls.alias)
     key = (ls.key, tuple(id(d) for d in datas))
     kept = datas[0]._views.setdefault("batches", {})
     hit = kept.get(key)
     if hit is None or hit.stale():
         kept.pop(key, None)
-        hit = remember(kept, key, _Batch([_calls(d, ls) for d in datas]), _PLANS_KEPT)
-    return hit.run(len(ls))
+        hit = remember(kept, key, _Batch(datas, [_calls(d, ls) for d in datas], len(ls)), _PLANS_KEPT)
+    return hit.run()
 
 
 @dataclass
@@ -555,31 +638,33 @@ class _Call:
             self.caps = tuple(int(x) for x in self.hint[:, _EV_PL].max(axis=0))
         return self.caps
 
-    def collect(self, S: np.ndarray, C: np.ndarray, EV: np.ndarray, PL: np.ndarray, out: list[JobResult | None],
-                lanes: Sequence[int]) -> list[int]:
-        """Each lane's result from the kernel's outputs (row ``k`` of each: lane ``lanes[k]``);
-        the lanes whose buffers ran out, to replay again."""
-        data, g = self.data, self.g
-        errs = S[:, _ERR].tolist()
-        n_ev = S[:, _N_EV].tolist()
-        n_pl = S[:, _N_PL].tolist()
-        rows, counters = list(S), list(C)
-        logged = EV.shape[1] > 0 or PL.shape[1] > 0
-        no_ev, no_pl = EV[0, :0], PL[0, :0]
+    def check(self, S: np.ndarray) -> list[int]:
+        """The lanes (row ``k`` of ``S``: lane ``k`` of the call) whose buffers ran out, to replay
+        again; an error of the replay itself is raised."""
         again = []
-        for k, i in enumerate(lanes):
-            err = errs[k]
+        for k, err in enumerate(S[:, _ERR].tolist()):
             if err == _E_NEED:
-                again.append(i)
-                continue
-            if err != _E_OK:
-                raise CachesimError(f"episode {data.info.episode_id!r}: "
+                again.append(k)
+            elif err != _E_OK:
+                raise CachesimError(f"episode {self.data.info.episode_id!r}: "
                                     + _ERRORS[err].format(v=int(S[k, L.S.ERRV])))
-            ev, pl = (EV[k, :n_ev[k]], PL[k, :n_pl[k]]) if logged else (no_ev, no_pl)
-            out[g.lanes[i]] = JobResult(data, rows[k], counters[k], ev, pl, g.models, self.entry_bytes)
         return again
 
-    def retry(self, again: list[int], out: list[JobResult | None]) -> None:
+    def collect(self, S: np.ndarray, C: np.ndarray, EV: np.ndarray, PL: np.ndarray, out: dict[int, JobResult],
+                lanes: Sequence[int]) -> list[int]:
+        """Each lane's result from the kernel's outputs (row ``k`` of each: lane ``lanes[k]``) into
+        ``out``; the lanes whose buffers ran out, to replay again."""
+        data, g = self.data, self.g
+        again = self.check(S)
+        n_ev = S[:, _N_EV].tolist()
+        n_pl = S[:, _N_PL].tolist()
+        for k, i in enumerate(lanes):
+            if k not in again:
+                out[g.lanes[i]] = JobResult(data, S[k], C[k], EV[k, :n_ev[k]], PL[k, :n_pl[k]], g.models,
+                                            self.entry_bytes)
+        return [lanes[k] for k in again]
+
+    def retry(self, again: list[int], out: dict[int, JobResult]) -> None:
         """Replay the lanes ``again`` with buffers and draws twice as large, until they fit."""
         data = self.data
         while again:
@@ -649,25 +734,61 @@ def _lists_of(items: list[tuple], fn: Any, compiled: bool) -> list[tuple[Any, in
 
 class _Batch:
     """The kernel calls of a list of episodes for one lane set, prepared for one kernel call
-    per kernel (:func:`~cachesim.engine.loop.run_calls`): the calls' arguments in one list and
-    the offsets of each call's outputs in the stacked output arrays. A call replayed again with
-    larger buffers (:meth:`_Call.retry`) makes the batch stale; until it is rebuilt its
-    arguments are the call's old ones, which only make the kernel ask for larger buffers again."""
+    per kernel (:func:`~cachesim.engine.loop.run_calls`): the calls' arguments in one list, the
+    offsets of each call's outputs in the stacked output arrays and the rows of
+    :class:`LaneResults` they go to. A call replayed again with larger buffers
+    (:meth:`_Call.retry`) makes the batch stale; until it is rebuilt its arguments are the
+    call's old ones, which only make the kernel ask for larger buffers again."""
 
-    def __init__(self, plans: list[_Plan]) -> None:
-        self.n_episodes = len(plans)
-        self.aliases = [p.alias for p in plans]
+    def __init__(self, datas: list[EpisodeData], plans: list[_Plan], n_lanes: int) -> None:
+        self.datas = datas
+        self.n_lanes = n_lanes
+        self.n_episodes = n_e = len(plans)
+        n_ag = [d.n_agents for d in datas]
+        self.agent_off = a_off = [0, *accumulate(n_ag)]
+        n_a = a_off[-1]
         flat = [(e, c) for e, p in enumerate(plans) for c in p.calls]
         self.gens = [(c, c.gen) for _, c in flat]
-        self.runs: list[tuple[Any, Any, list[tuple[int, _Call]], np.ndarray, tuple[int, int, int, int]]] = []
+        self.record = any(c.record for _, c in flat)
+        codes: dict[tuple[str, str], int] = {}
+        self.model = np.zeros(n_lanes * n_e, dtype=np.int64)
+        self.entry_bytes = np.zeros(n_lanes * n_e, dtype=np.int64)
+        self.runs: list[tuple[Any, Any, list[tuple[int, _Call]], np.ndarray, tuple[int, int, int, int], np.ndarray,
+                              np.ndarray]] = []
         by_fn: dict[int, list[tuple[int, _Call]]] = {}
         for e, c in flat:
             by_fn.setdefault(id(c.fn), []).append((e, c))
+            rows = np.asarray(c.g.lanes, dtype=np.int64) * n_e + e
+            self.model[rows] = codes.setdefault(c.g.models, len(codes))
+            self.entry_bytes[rows] = c.entry_bytes
+        self.models = list(codes)
+
+        n_ag_of = np.array(n_ag, dtype=np.int64)
+        off_of = np.array(a_off[:-1], dtype=np.int64)
+
+        def agent_rows(lanes: np.ndarray, eps: np.ndarray) -> np.ndarray:
+            """The counter rows of lane ``lanes[i]`` on episode ``eps[i]``, for each ``i`` in turn."""
+            lens = n_ag_of[eps]
+            first = np.repeat(lanes * n_a + off_of[eps] - (np.cumsum(lens) - lens), lens)
+            return first + np.arange(first.size, dtype=np.int64)
+
         for part in by_fn.values():
             k = 0
             for lst, n in _lists_of([c.item() for _, c in part], part[0][1].fn, part[0][1].g.compiled):
-                self.runs.append((part[0][1].fn, lst, *self._offsets(part[k:k + n])))
+                calls = part[k:k + n]
+                lanes = np.concatenate([np.asarray(c.g.lanes, dtype=np.int64) for _, c in calls])
+                eps = np.concatenate([np.full(len(c.g.lanes), e, dtype=np.int64) for e, c in calls])
+                self.runs.append((part[0][1].fn, lst, *self._offsets(calls), lanes * n_e + eps,
+                                  agent_rows(lanes, eps)))
                 k += n
+        pairs = np.array([(i, k, e) for e, p in enumerate(plans) if p.alias is not None
+                          for i, k in enumerate(p.alias) if k != i], dtype=np.int64).reshape(-1, 3)
+        dst, src = pairs[:, 0] * n_e + pairs[:, 2], pairs[:, 1] * n_e + pairs[:, 2]
+        self.alias_rows = list(zip(dst.tolist(), src.tolist(), strict=True))
+        self.alias_s = (dst, src)
+        self.model[dst] = self.model[src]
+        self.entry_bytes[dst] = self.entry_bytes[src]
+        self.alias_c = (agent_rows(pairs[:, 0], pairs[:, 2]), agent_rows(pairs[:, 1], pairs[:, 2]))
 
     @staticmethod
     def _offsets(calls: list[tuple[int, _Call]]) -> tuple[list[tuple[int, _Call]], np.ndarray, tuple[int, int, int, int]]:
@@ -688,33 +809,51 @@ class _Batch:
         """Whether a call's buffers or draws grew since (its arguments here are then old)."""
         return any(c.gen != g for c, g in self.gens)
 
-    def run(self, n_lanes: int) -> list[list[JobResult]]:
-        outs: list[list[JobResult | None]] = [[None] * n_lanes for _ in range(self.n_episodes)]
-        for fn, lst, calls, off, (n_s, n_c, n_ev, n_pl) in self.runs:
+    def run(self) -> LaneResults:
+        n_e, n_a = self.n_episodes, self.agent_off[-1]
+        S_all = np.empty((self.n_lanes * n_e, L.N_S), dtype=np.int64)
+        C_all = np.empty((self.n_lanes * n_a, L.N_C), dtype=np.int64)
+        ev = [_NO_LOG["ev"]] * S_all.shape[0] if self.record else None
+        pl = [_NO_LOG["pl"]] * S_all.shape[0] if self.record else None
+        for fn, lst, calls, off, (n_s, n_c, n_ev, n_pl), dest_s, dest_c in self.runs:
             OUT_S = np.zeros((n_s, L.N_S), dtype=np.int64)
             OUT_C = np.zeros((n_c, L.N_C), dtype=np.int64)
             OUT_EV = np.empty((n_ev, L.EV_COLS), dtype=np.int64)
             OUT_PL = np.empty((n_pl, L.PL_COLS), dtype=np.int64)
             fn(lst, OUT_S, OUT_C, OUT_EV, OUT_PL, off)
+            S_all[dest_s] = OUT_S
+            C_all[dest_c] = OUT_C
+            failed = bool((OUT_S[:, _ERR] != _E_OK).any())
+            if not (failed or ev is not None):
+                continue
             heads = OUT_S[:, _HEAD].tolist()
-            for (e, c), (s0, c0, e0, p0, n_ag, cap_ev, cap_pl) in zip(calls, off.tolist(), strict=True):
-                n = len(c.g.lanes)
-                err, n_ev, n_pl = heads[s0]
-                if n == 1 and err == _E_OK:  # one lane: its result without the general collect's reshapes
-                    outs[e][c.g.lanes[0]] = JobResult(c.data, OUT_S[s0], OUT_C[c0:c0 + n_ag], OUT_EV[e0:e0 + n_ev],
-                                                      OUT_PL[p0:p0 + n_pl], c.g.models, c.entry_bytes)
-                    continue
-                again = c.collect(OUT_S[s0:s0 + n], OUT_C[c0:c0 + n * n_ag].reshape(n, n_ag, L.N_C),
-                                  OUT_EV[e0:e0 + n * cap_ev].reshape(n, cap_ev, L.EV_COLS),
-                                  OUT_PL[p0:p0 + n * cap_pl].reshape(n, cap_pl, L.PL_COLS), outs[e], range(n))
-                if again:
-                    c.retry(again, outs[e])
-        for out, alias in zip(outs, self.aliases, strict=True):
-            if alias is not None:
-                for i, k in enumerate(alias):
-                    if k != i:
-                        out[i] = out[k]
-        return outs  # type: ignore[return-value]
+            for (e, c), (s0, _, e0, p0, _, cap_ev, cap_pl) in zip(calls, off.tolist(), strict=True):
+                lanes = c.g.lanes
+                if ev is not None and pl is not None:
+                    for i, lane in enumerate(lanes):
+                        _, k_ev, k_pl = heads[s0 + i]
+                        at = e0 + i * cap_ev
+                        ev[lane * n_e + e] = OUT_EV[at:at + k_ev]
+                        at = p0 + i * cap_pl
+                        pl[lane * n_e + e] = OUT_PL[at:at + k_pl]
+                if failed and any(heads[s0 + i][0] != _E_OK for i in range(len(lanes))):
+                    again: dict[int, JobResult] = {}
+                    c.retry(c.check(OUT_S[s0:s0 + len(lanes)]), again)
+                    for lane, r in again.items():
+                        row = lane * n_e + e
+                        S_all[row] = r.s
+                        at = lane * n_a + self.agent_off[e]
+                        C_all[at:at + len(r.c)] = r.c
+                        if ev is not None and pl is not None:
+                            ev[row], pl[row] = r.ev, r.pl
+        dst, src = self.alias_s
+        if dst.size:
+            S_all[dst] = S_all[src]
+            C_all[self.alias_c[0]] = C_all[self.alias_c[1]]
+            if ev is not None and pl is not None:
+                for d, s_ in self.alias_rows:
+                    ev[d], pl[d] = ev[s_], pl[s_]
+        return LaneResults(self.datas, self.n_lanes, S_all, C_all, self.model, self.models, self.entry_bytes, ev, pl)
 
 
 def _prepare(data: EpisodeData, lanes: LaneSet, g: _Group) -> _Call:

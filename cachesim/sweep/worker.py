@@ -23,7 +23,7 @@ import numpy as np
 import polars as pl
 
 from cachesim.bounded import memo, remember
-from cachesim.engine import EngineConfig, LaneSet, replay_episodes
+from cachesim.engine import EngineConfig, LaneSet, replay_results
 from cachesim.errors import TraceError
 from cachesim.llm_models import ModelPreset, register_model
 from cachesim.metrics import Metrics
@@ -144,8 +144,8 @@ CACHE = EpisodeCache()
 
 def run_task(task: Task) -> TaskResult:
     """Replay every trial of ``task`` on every episode of its corpus: each episode goes through
-    the engine once for all the trials (one lane each, :func:`cachesim.engine.replay_episodes`:
-    one kernel call for the episodes of a batch).
+    the engine once for all the trials (one lane each, :func:`cachesim.engine.replay_results`:
+    one kernel call for the episodes of a batch, its outputs stacked).
     The rows are the ``episodes`` frame of each trial's :class:`~cachesim.replay.Result`, with
     the trial's columns in front, computed for all the trials of a batch at once (one
     :class:`~cachesim.metrics.Metrics` over every trial x episode) instead of one result each."""
@@ -167,9 +167,7 @@ def run_task(task: Task) -> TaskResult:
     for batch in batches:
         if ref.stream:
             decoded += len(batch)
-        per_episode = replay_episodes([episode_data(ep) for ep in batch], lanes)
-        results = [per_episode[i][k] for k in range(len(lanes)) for i in range(len(batch))]
-        m = Metrics(results, prices)
+        m = Metrics(replay_results([episode_data(ep) for ep in batch], lanes), prices)
         cols = dict(m.episode)
         cols["episode"] = np.tile(np.arange(offset, offset + len(batch), dtype=np.int64), len(lanes))
         frames.append(pl.DataFrame(cols))
