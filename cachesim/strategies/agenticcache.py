@@ -501,11 +501,16 @@ def _executable(j, r, t):
 
 
 def _run(j, a, ctx, t):
+    _run_row(j, a, ctx, t, serves(j, a, t))
+
+
+def _run_row(j, a, ctx, t, row):
+    """Run plan type ``t`` (from context ``ctx``), which serves reference decision ``row``
+    (:func:`~cachesim.engine.loop.serves`; -1: a wrong plan)."""
     j.ss.s[a, X_CTX_USED] = ctx
     j.ss.s[a, X_CONFIRMED] = 0
     unmute_ticks(j, a)
     r = j.A[a, A.PENDING]
-    row = serves(j, a, t)
     keyed = not (j.sd.types[T_CONTEXT_SKIP] >> t) & 1
     if row >= 0:
         if keyed and not (j.ss.m[M_CONTEXT_FAILED] == CTXF_SKIP and j.sd.failed[row]):
@@ -722,8 +727,9 @@ def _decide(j, a):
     ex = ss.s[a, X_TRIED] if (j.ski[K_EXCLUDE] and ss.s[a, X_TRIED_ROW] == r) else 0
     t = j.sd.types[T_FIRST]
     if t >= 0 and _executable(j, r, t) and not (ex >> t) & 1:
-        log_decision(j, a, K_RIGHT if serves(j, a, t) >= 0 else K_WRONG, t)
-        _run(j, a, ctx, t)
+        row = serves(j, a, t)
+        log_decision(j, a, K_RIGHT if row >= 0 else K_WRONG, t)
+        _run_row(j, a, ctx, t, row)
         _back_to_back(j, a)
         return
     rank = RELAX_BY_COUNT if ss.m[M_RANKING] == RANK_COUNT else 0
@@ -739,8 +745,9 @@ def _decide(j, a):
     if t != -1 and (j.sd.types[T_WAIT] >> t) & 1:
         t = -1
     if t != -1:
-        log_decision(j, a, K_RIGHT if serves(j, a, t) >= 0 else K_WRONG, t)
-        _run(j, a, ctx, t)
+        row = serves(j, a, t)
+        log_decision(j, a, K_RIGHT if row >= 0 else K_WRONG, t)
+        _run_row(j, a, ctx, t, row)
         _back_to_back(j, a)
         return
     miss = ss.m[M_MISS]
