@@ -23,8 +23,9 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from itertools import chain, islice
 from typing import Any, Protocol
 
 from cachesim.errors import ConfigError
@@ -41,9 +42,10 @@ class Executor(Protocol):
     """Whether the tasks run where the results folder is (its workers then write their parts
     there themselves); an executor without the attribute is taken not to."""
 
-    def map(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
-        """Run ``tasks``, yielding each result as it finishes; closing the iterator early
-        cancels the tasks not started and waits for those running."""
+    def map(self, tasks: Iterable[Task]) -> Iterator[TaskResult]:
+        """Run ``tasks`` (made as they are taken: :func:`cachesim.sweep.run.iter_tasks`), yielding
+        each result as it finishes; closing the iterator early cancels the tasks not started and
+        waits for those running."""
         ...
 
     def close(self) -> None: ...
@@ -125,18 +127,21 @@ class LocalExecutor:
     def __init__(self, workers: int | None = None) -> None:
         self.workers = workers or cpu_count()
 
-    def map(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
-        if self.workers == 1 or len(tasks) <= 1:
+    def map(self, tasks: Iterable[Task]) -> Iterator[TaskResult]:
+        it = iter(tasks)
+        head = list(islice(it, self.workers))
+        if self.workers == 1 or len(head) <= 1:
             try:
-                for t in tasks:
+                for t in chain(head, it):
                     yield run_task(t)
             finally:
                 CACHE.clear()
             return
-        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=_context(),
+        pool = ProcessPoolExecutor(max_workers=len(head), mp_context=_context(),
                                    initializer=_worker_init, initargs=(os.getpid(),))
-        futures: list[Future[TaskResult]] = [pool.submit(run_task, t) for t in tasks]
+        futures: list[Future[TaskResult]] = []
         try:
+            futures.extend(pool.submit(run_task, t) for t in chain(head, it))
             # as_completed waits on each future once; a wait() per result re-arms every
             # pending one (quadratic: 2 s of the main process's CPU over 948 tasks).
             for f in as_completed(futures):
@@ -173,7 +178,8 @@ class RayExecutor:
         self.in_flight = self.workers if (address is not None and workers) else 2 * self.workers
         self.remote = ray.remote(num_cpus=1, max_retries=0)(run_task)
 
-    def map(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+    def map(self, tasks: Iterable[Task]) -> Iterator[TaskResult]:
+        tasks = list(tasks)
         ray = self.ray
         shipped: dict[str, Any] = {}
         for t in tasks:

@@ -15,9 +15,10 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import polars as pl
 
@@ -110,7 +111,7 @@ def run_sweep(sweep: SweepPlan | str | os.PathLike[str], out: str | os.PathLike[
         else:
             n_workers = workers or (executor.workers if not isinstance(executor, str) else cpu_count())
         sink = store.sink() if ex is not None and getattr(ex, "shares_disk", False) else None
-        tasks = make_tasks(plan, todo, n_workers, stream=stream if stream is not None else plan.stream, chunk=chunk,
+        tasks = iter_tasks(plan, todo, n_workers, stream=stream if stream is not None else plan.stream, chunk=chunk,
                            sink=sink)
         if progress and todo:
             bar = progress if isinstance(progress, Progress) else Progress(len(todo), skipped=skipped)
@@ -164,12 +165,20 @@ def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bo
     """Group ``trials`` into tasks, per corpus, the trials that differ only in their strategy
     next to each other (:func:`_alike_together`), otherwise in the plan's order (``sink``: where
     their workers write their rows, :class:`~cachesim.sweep.worker.Task`)."""
+    return list(iter_tasks(plan, trials, workers, stream=stream, chunk=chunk, sink=sink))
+
+
+def iter_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bool | None = None,
+               chunk: int | None = None, sink: PartSink | None = None) -> Iterator[Task]:
+    """:func:`make_tasks`, one task at a time: a corpus's tasks are made when the ones before
+    have been taken, so workers start on the first while the rest are made (making the
+    moonshot's 240 tasks took 1.5 s, all of which the workers used to wait)."""
     by_corpus: dict[str, list[Trial]] = {}
     for t in trials:
         by_corpus.setdefault(t.corpus, []).append(t)
-    tasks = []
+    keys = _Keys()
     for name, group in by_corpus.items():
-        group = _alike_together(group)
+        group = _alike_together(group, keys)
         c = plan.corpora[name]
         streaming = stream if stream is not None else c.n_bytes > CACHE_FILE_BYTES
         ref = CorpusRef(name=c.name, fingerprint=c.fingerprint, traces=c.traces, n_bytes=c.n_bytes,
@@ -181,22 +190,42 @@ def make_tasks(plan: SweepPlan, trials: list[Trial], workers: int, *, stream: bo
         else:
             size = max(1, min(MAX_CHUNK, math.ceil(len(group) / (workers * TASKS_PER_WORKER))))
         for i in range(0, len(group), size):
-            tasks.append(Task(ref, tuple(_task(plan, t) for t in group[i:i + size]), plan.models, sink))
-    return tasks
+            yield Task(ref, tuple(_task(plan, t) for t in group[i:i + size]), plan.models, sink)
 
 
-def _alike_together(group: list[Trial]) -> list[Trial]:
+@dataclass
+class _Keys:
+    """Each configuration's keys in :func:`_alike_together` as small ints, kept across the
+    corpora of a plan: a configuration's are the same on every corpus, and hashing its configs
+    again for every trial was most of the time making the moonshot's tasks took."""
+
+    of: dict[str, tuple[int, int]] = field(default_factory=dict)
+    """By config id: the index of its configuration without the strategy, and of its canonical strategy."""
+    rests: dict[tuple, int] = field(default_factory=dict)
+    canons: dict[Any, int] = field(default_factory=dict)
+
+    def get(self, t: Trial) -> tuple[int, int]:
+        k = self.of.get(t.config_id)
+        if k is None:
+            k = self.of[t.config_id] = (
+                self.rests.setdefault((t.policy, t.warm, t.delay, t.engine, t.target_model), len(self.rests)),
+                self.canons.setdefault(canonical_strategy(t.strategy), len(self.canons)))
+        return k
+
+
+def _alike_together(group: list[Trial], keys: _Keys | None = None) -> list[Trial]:
     """``group`` with the trials that differ only in their strategy next to each other (in the
     order their configurations first appear), and among them those that replay the same (equal
     after :func:`cachesim.engine.run.canonical_strategy`) right after the first of them, the
     plan's order otherwise kept. A task's lanes then hold together the trials the engine may
     replay once: on every episode (the same canonical strategy), or on some (equal after the
     strategy's ``episode_canonical``, such as updater periods that round to the same steps)."""
-    rests: dict[tuple, int] = {}
-    first: dict[tuple, int] = {}
-    rest = [rests.setdefault((t.policy, t.warm, t.delay, t.engine, t.seed, t.target_model), i)
-            for i, t in enumerate(group)]
-    rank = [first.setdefault((canonical_strategy(t.strategy), rest[i]), i) for i, t in enumerate(group)]
+    keys = _Keys() if keys is None else keys
+    codes = [keys.get(t) for t in group]
+    rests: dict[tuple[int, int], int] = {}
+    first: dict[tuple[int, int], int] = {}
+    rest = [rests.setdefault((k[0], t.seed), i) for i, (t, k) in enumerate(zip(group, codes, strict=True))]
+    rank = [first.setdefault((k[1], rest[i]), i) for i, k in enumerate(codes)]
     order = sorted(range(len(group)), key=lambda i: (rest[i], rank[i], i))
     return [group[i] for i in order]
 
