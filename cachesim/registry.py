@@ -24,6 +24,7 @@ class Registry(Generic[T]):
         self._items: dict[str, T] = {}
         self.version = 0
         """Counts changes (spec strings resolved earlier are resolved again after one)."""
+        self._types: tuple[int, tuple[type, ...]] | None = None
 
     def register(self, name: str, *, replace: bool = False) -> Callable[[T], T]:
         """Decorator that adds ``obj`` under ``name``; ``replace=True`` overrides on purpose."""
@@ -58,6 +59,13 @@ class Registry(Generic[T]):
 
     def names(self) -> list[str]:
         return sorted(self._items)
+
+    def config_types(self) -> tuple[type, ...]:
+        """The registered config classes (what a config instance of this kind is one of)."""
+        hit = self._types
+        if hit is None or hit[0] != self.version:
+            hit = self._types = (self.version, tuple(c for c in map(self.get, self.names()) if isinstance(c, type)))
+        return hit[1]
 
     def __contains__(self, name: object) -> bool:
         return name in self._items

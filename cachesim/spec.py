@@ -153,7 +153,7 @@ def resolve_config(registry: Any, spec: Any, overrides: Mapping[str, Any] | None
         if not overrides:
             _RESOLVED[key] = cfg
         return cfg
-    kinds = tuple(c for c in map(registry.get, registry.names()) if isinstance(c, type))
+    kinds = registry.config_types()
     if not isinstance(spec, kinds):
         raise ConfigError(f"a {registry.kind} must be a spec string or a registered {registry.kind} config "
                           f"({', '.join(c.__name__ for c in kinds)}); got {shown(spec)}")

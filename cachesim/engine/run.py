@@ -331,6 +331,19 @@ class LaneSet:
     def __init__(self, lanes: Sequence[Lane], *, jit: bool | None = None) -> None:
         self.lanes = list(lanes)
         self.use_jit = jit if jit is not None else not jit_disabled()
+        first: dict[tuple, int] = {}
+        owner = [first.setdefault(_replays_as(ln), i) for i, ln in enumerate(self.lanes)]
+        self.distinct: LaneSet | None = None
+        """With lanes that replay the same (:func:`_replays_as`), the lane set of the first of
+        each, which the kernel replays in their place (this one then resolves nothing more);
+        ``self.alias[i]``: lane ``i``'s index in it."""
+        self.alias: list[int] = []
+        if len(first) < len(self.lanes):
+            firsts = sorted(first.values())
+            at = {lane: k for k, lane in enumerate(firsts)}
+            self.alias = [at[o] for o in owner]
+            self.distinct = LaneSet([self.lanes[i] for i in firsts], jit=self.use_jit)
+            return
         self.key = _canonical(_PlanKey(("plan", self.use_jit, tuple(_lane_key(ln) for ln in self.lanes))))
         self.static = [_static(ln, self.use_jit) for ln in self.lanes]
         self.episodic = _Episodic.of(self)
@@ -355,17 +368,6 @@ class LaneSet:
         its group's key, hashed once (an episode's grouping would otherwise hash each class's
         configs again)."""
         self._packed: dict[tuple[int, ...], tuple[np.ndarray, ...]] = {}
-        first: dict[tuple, int] = {}
-        owner = [first.setdefault(_replays_as(ln), i) for i, ln in enumerate(self.lanes)]
-        self.distinct: LaneSet | None = None
-        """With lanes that replay the same (:func:`_replays_as`), the lane set of the first of
-        each, which the kernel replays in their place; ``self.alias[i]``: lane ``i``'s index in it."""
-        self.alias: list[int] = []
-        if len(first) < len(self.lanes):
-            firsts = sorted(first.values())
-            at = {lane: k for k, lane in enumerate(firsts)}
-            self.alias = [at[o] for o in owner]
-            self.distinct = LaneSet([self.lanes[i] for i in firsts], jit=self.use_jit)
 
     def _class_key(self, i: int) -> tuple[_PlanKey, _PlanKey]:
         ln, st = self.lanes[i], self.static[i]
