@@ -37,6 +37,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import polars as pl
 
+from cachesim.bounded import remember
 from cachesim.engine.layout import END_NAMES, EXTRA_COUNTERS, K_WAIT, KIND_NAMES, C, S
 from cachesim.engine.run import JobResult, LaneResults
 from cachesim.episode_data import US
@@ -72,15 +73,20 @@ def _check_counters(c: np.ndarray, ep_of: np.ndarray, episode_of: Callable[[int]
                           f"overflowed ({int(c[row, col])}); the trace or the delay model's parameters are out of range")
 
 
-def _sum_runs(x: np.ndarray, starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """Rows ``starts[i]`` to ``starts[i] + lengths[i]`` of ``x`` summed for each ``i``, one row
-    after the other (the order ``np.add.reduceat`` adds them in, so floats round the same), for
-    all the runs of one length at once."""
+def _sum_runs(x: np.ndarray, starts: np.ndarray, lengths: np.ndarray, distinct: Sequence[int]) -> np.ndarray:
+    """Rows ``starts[i]`` to ``starts[i] + lengths[i]`` of ``x`` (consecutive runs that cover it)
+    summed for each ``i``, one row after the other (the order ``np.add.reduceat`` adds them in,
+    so floats round the same), for all the runs of one length at once (``distinct``: the lengths
+    there are)."""
+    if len(distinct) == 1 and distinct[0] > 0:
+        n = distinct[0]
+        runs = x.reshape(len(starts), n, x.shape[1])
+        acc = runs[:, 0].copy()
+        for k in range(1, n):
+            acc += runs[:, k]
+        return acc
     out = np.zeros((len(starts), x.shape[1]), dtype=x.dtype)
-    if len(starts) and lengths.min() == lengths.max() == 1:
-        out[:] = x[starts]
-        return out
-    for n in np.unique(lengths).tolist():
+    for n in distinct:
         if n == 0:
             continue
         idx = np.flatnonzero(lengths == n)
@@ -142,6 +148,44 @@ class _Episodes(NamedTuple):
                    np.array(col[8], dtype=i64), list(col[9]), list(col[10]))
 
 
+class _Layout(NamedTuple):
+    """Where each replay's rows are, for ``n_lanes`` lanes over a list of episodes: the episodes'
+    statics, each replay's episode and agents, each agent row's replay, where each replay's
+    agent rows start and the numbers of agents there are."""
+
+    eps: _Episodes
+    rows: _Episodes
+    """:attr:`eps` for each replay (its ``ref_dec`` over every agent row)."""
+    ep_row: np.ndarray
+    n_ag: np.ndarray
+    ep_of: np.ndarray
+    starts: np.ndarray
+    lengths: list[int]
+    datas: tuple[Any, ...]
+    """The episodes (held, so that no other object takes the id of one while this is kept)."""
+
+
+_LAYOUTS_KEPT = 8
+
+
+def _layout(datas: Sequence[Any], n_lanes: int) -> _Layout:
+    """The :class:`_Layout` of ``n_lanes`` lanes over ``datas``, kept with the first episode (a
+    user's repeated replays of a folder compute it once)."""
+    key = (n_lanes, tuple(map(id, datas)))
+    kept = datas[0]._views.setdefault("metrics-layout", {}) if datas else {}
+    hit = kept.get(key)
+    if hit is None:
+        eps = _Episodes.of(datas)
+        ep_row = np.tile(np.arange(len(datas), dtype=np.int64), n_lanes)
+        n_ag = eps.n_agents[ep_row]
+        starts = np.zeros(ep_row.size, dtype=np.int64)
+        np.cumsum(n_ag[:-1], out=starts[1:])
+        rows = _Episodes(n_ag, np.tile(eps.ref_dec, n_lanes), *(x[ep_row] for x in eps[2:9]), eps.ids, eps.benchmarks)
+        hit = remember(kept, key, _Layout(eps, rows, ep_row, n_ag, np.repeat(np.arange(ep_row.size, dtype=np.int64), n_ag),
+                                          starts, sorted(set(eps.n_agents.tolist())), tuple(datas)), _LAYOUTS_KEPT)
+    return hit
+
+
 class Metrics:
     """The metrics of replays (:class:`~cachesim.engine.LaneResults`, or one configuration's
     :class:`JobResult` per episode, in episode order): ``agent`` columns (one row per replay and
@@ -151,14 +195,16 @@ class Metrics:
     def __init__(self, results: LaneResults | Sequence[JobResult], prices: PriceTable) -> None:
         res = results if isinstance(results, LaneResults) else LaneResults.of_jobs(results)
         self.res = res
-        self.eps = eps = _Episodes.of(res.datas)
-        n_e = len(res.datas)
-        self.n = n = res.n_lanes * n_e
-        self.ep_row = ep_row = np.tile(np.arange(n_e, dtype=np.int64), res.n_lanes)
+        lay = _layout(res.datas, res.n_lanes)
+        self.eps = lay.eps
+        self._rows = lay.rows
+        self.n = lay.ep_row.size
+        self.ep_row = ep_row = lay.ep_row
         """Each replay's episode (its index in ``res.datas``)."""
-        self._n_ag = n_ag = eps.n_agents[ep_row]
-        self.ep_of = ep_of = np.repeat(np.arange(n, dtype=np.int64), n_ag)
+        self._n_ag = lay.n_ag
+        self.ep_of = ep_of = lay.ep_of
         """Each agent row's replay."""
+        self._runs = (lay.starts, lay.n_ag, lay.lengths)
         c = res.c
         _check_counters(c, ep_of, lambda row: res.datas[int(ep_row[row])].info.episode_id)
         rate: dict[str, tuple[float, float]] = {}
@@ -179,7 +225,6 @@ class Metrics:
         self._s = res.s
         self._steps_ep = np.maximum(res.s[:, _END_STEP], 0)
         self._eb = res.entry_bytes
-        self._starts = np.concatenate([[0], np.cumsum(n_ag)[:-1]]).astype(np.int64) if n else np.zeros(0, np.int64)
 
     @cached_property
     def totals(self) -> dict[str, Any]:
@@ -191,13 +236,14 @@ class Metrics:
         """The sums of each replay's agent rows: counters (integers: exact in any order) and the
         float columns (cost, wait, wait per miss x misses), summed in agent order."""
         c = self._c
-        sc = _sum_runs(c, self._starts, self._n_ag)
+        runs = self._runs
+        sc = _sum_runs(c, *runs)
         misses = c[:, _K.MISS]
         f = np.empty((c.shape[0], 3), dtype=np.float64)
         f[:, 0] = self._cost
         np.divide(c[:, _K.WAIT_US], US, out=f[:, 1])
         f[:, 2] = _div(c[:, _K.MISS_WAIT_US] / US, misses) * misses
-        floats = _sum_runs(f, self._starts, self._n_ag)
+        floats = _sum_runs(f, *runs)
         fp = sc[:, _K.ENTRIES] * self._eb
         return sc, fp, floats, self._s[:, _END_US], self._s[:, _END_STEP]
 
@@ -219,13 +265,11 @@ class Metrics:
     def _success(self) -> np.ndarray:
         """Each replay's success under its episode's rule (see the module docstring)."""
         sc = self._parts[0]
-        e = self.eps
-        row = self.ep_row
+        e = self._rows
         cr, done = sc[:, _K.SUBGOALS], sc[:, _K.ROWS_DONE]
-        total, ref, rows = e.total[row], e.ref[row], e.rows[row]
-        fraction = _div(cr.astype(np.float64), total.astype(np.float64))
-        complete = (cr >= ref) & ((ref > 0) | (rows - done == 0))
-        return np.where(e.fraction[row], fraction, np.where(e.reaches[row] & complete, 1.0, 0.0))
+        fraction = _div(cr.astype(np.float64), e.total.astype(np.float64))
+        complete = (cr >= e.ref) & ((e.ref > 0) | (e.rows - done == 0))
+        return np.where(e.fraction, fraction, np.where(e.reaches & complete, 1.0, 0.0))
 
     @cached_property
     def _core(self) -> dict[str, Any]:
@@ -235,7 +279,7 @@ class Metrics:
         return {
             "success": self._success,
             "latency_s": end_us / US,
-            "reference_success": self.eps.score[self.ep_row],
+            "reference_success": self._rows.score,
             "cost_usd": floats[:, 0],
             "wait_s": floats[:, 1],
             "misses": misses,
@@ -268,7 +312,7 @@ class Metrics:
             "undo_steps": c[:, C.UNDO_STEPS],
             "accuracy": _div((c[:, C.RIGHT_STEPS] - c[:, C.WRONG_STEPS]).astype(np.float64), self._steps_ep[ep_of]),
             "subgoals": c[:, C.SUBGOALS],
-            "reference_decisions": np.tile(self.eps.ref_dec, self.res.n_lanes),
+            "reference_decisions": self._rows.ref_dec,
             "reference_done": c[:, C.ROWS_DONE],
             "cache_entries": c[:, C.ENTRIES],
             "cache_entries_max": c[:, C.ENTRIES_MAX],
@@ -310,7 +354,7 @@ class Metrics:
             "agents": self._n_ag,
             "steps": end_step.astype(np.int64),
             "latency_s": core["latency_s"],
-            "paused_s": np.maximum(0.0, (end_us - self._steps_ep * self.eps.sps[row]) / US),
+            "paused_s": np.maximum(0.0, (end_us - self._steps_ep * self._rows.sps) / US),
             "budget_exhausted": self._s[:, S.BY_BUDGET] != 0,
             "success": core["success"],
             "reference_success": core["reference_success"],
