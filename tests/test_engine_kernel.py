@@ -318,3 +318,31 @@ def test_muted_ticks_pass_as_if_each_had_come(corpus: tuple[list, list], tmp_pat
     assert json.dumps(fast.totals, sort_keys=True, default=str) == (tmp_path / "totals.json").read_text()
     assert fast.events.equals(pl.read_parquet(tmp_path / "events.parquet"))
     assert fast.plans.equals(pl.read_parquet(tmp_path / "plans.parquet"))
+
+
+def test_agenticcache_prepare_reads_only_its_structural_knobs(corpus: tuple[list, list]) -> None:
+    """Configurations equal in agenticcache's ``structural`` knobs prepare equal arrays on every
+    episode, whatever their other knobs (which the engine then lets share one prepared value)."""
+    import dataclasses
+
+    from cachesim.engine.run import _content
+    from cachesim.replay import episode_data
+    from cachesim.strategies import agenticcache as ac
+
+    evals, _ = corpus
+    rng = np.random.default_rng(5)
+    base = ac.AgenticCacheStrategyConfig()
+    others = {"updates": (False, True), "replacement": (False, True), "period_factor": (0.5, 3.0),
+              "query_period": (None, 7), "confirm_suppression": (False, True), "reuse_inflight": (False, True),
+              "correction_suppression": (False, True),
+              "context": ac.CONTEXTS, "retry_wrong": (False, True), "chain_max": (1, 5),
+              **{k: ("loop", ac._CHOICES[i][0]) for i, k in enumerate(ac.LOOP_KNOBS)}}
+    names = {f.name for f in dataclasses.fields(ac.AgenticCacheStrategyConfig)}
+    assert set(others) == names - set(ac.AgenticCacheStrategyConfig.structural)
+    for loop in ("trace", *ac.LOOP_DEFAULTS):
+        cfg = dataclasses.replace(base, loop=loop)
+        for data in map(episode_data, evals):
+            want = _content(ac.prepare(data, cfg))
+            for _ in range(3):
+                knobs = {k: v[rng.integers(len(v))] for k, v in others.items()}
+                assert _content(ac.prepare(data, dataclasses.replace(cfg, **knobs))) == want, (loop, knobs)

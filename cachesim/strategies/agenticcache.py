@@ -313,6 +313,10 @@ class AgenticCacheStrategyConfig:
     kernel: ClassVar[str] = __name__
     uses_policy: ClassVar[bool] = True
     default_policy: ClassVar[str | None] = "agenticcache"
+    structural: ClassVar[tuple[str, ...]] = ("loop", "first", "fast_types", "raise_types", "wait_types",
+                                             "context_skip", "idle_types")
+    """The knobs :func:`prepare` reads: configurations that differ in the others share its arrays
+    on an episode (prepared once) and a kernel call from the start."""
     updates: bool = True
     replacement: bool = True
     query_period: int | None = None
