@@ -74,10 +74,11 @@ def _check_counters(c: np.ndarray, ep_of: np.ndarray, episode_of: Callable[[int]
 
 
 def _sum_runs(x: np.ndarray, starts: np.ndarray, lengths: np.ndarray, distinct: Sequence[int]) -> np.ndarray:
-    """Rows ``starts[i]`` to ``starts[i] + lengths[i]`` of ``x`` (consecutive runs that cover it)
-    summed for each ``i``, one row after the other (the order ``np.add.reduceat`` adds them in,
-    so floats round the same), for all the runs of one length at once (``distinct``: the lengths
-    there are)."""
+    """Rows ``starts[i]`` to ``starts[i] + lengths[i]`` of the integer array ``x`` (consecutive
+    runs that cover it) summed for each ``i``, for all the runs of one length at once
+    (``distinct``: the lengths there are). Integers only: ``np.add.reduceat`` adds a run of three
+    or more float rows in an order of its own, and floats summed in another order round
+    otherwise (the rows of a sweep changed in their last digits)."""
     if len(distinct) == 1 and distinct[0] > 0:
         n = distinct[0]
         runs = x.reshape(len(starts), n, x.shape[1])
@@ -234,7 +235,8 @@ class Metrics:
     @cached_property
     def _parts(self) -> tuple:
         """The sums of each replay's agent rows: counters (integers: exact in any order) and the
-        float columns (cost, wait, wait per miss x misses), summed in agent order."""
+        float columns (cost, wait, wait per miss x misses, summed by ``np.add.reduceat`` as they
+        always were, so they round the same)."""
         c = self._c
         runs = self._runs
         sc = _sum_runs(c, *runs)
@@ -243,7 +245,7 @@ class Metrics:
         f[:, 0] = self._cost
         np.divide(c[:, _K.WAIT_US], US, out=f[:, 1])
         f[:, 2] = _div(c[:, _K.MISS_WAIT_US] / US, misses) * misses
-        floats = _sum_runs(f, *runs)
+        floats = np.add.reduceat(f, runs[0], axis=0) if len(f) else np.zeros((self.n, 3))
         fp = sc[:, _K.ENTRIES] * self._eb
         return sc, fp, floats, self._s[:, _END_US], self._s[:, _END_STEP]
 

@@ -346,3 +346,25 @@ def test_agenticcache_prepare_reads_only_its_structural_knobs(corpus: tuple[list
             for _ in range(3):
                 knobs = {k: v[rng.integers(len(v))] for k, v in others.items()}
                 assert _content(ac.prepare(data, dataclasses.replace(cfg, **knobs))) == want, (loop, knobs)
+
+
+def test_an_episodes_float_sums_over_its_agents_round_as_reduceat(tmp_path: Path) -> None:
+    """An episode's cost and wait are its agents' summed by ``np.add.reduceat``, whose order for
+    three or more agents is its own (summing them in agent order changed a sweep's rows in their
+    last digits): for one lane and for many lanes replayed together."""
+    from cachesim.engine import LaneSet, replay_results
+    from cachesim.metrics import Metrics
+    from cachesim.pricing import PriceTable
+    from cachesim.replay import episode_data
+
+    plans = {a: [("x", 3, {"held": 0}, 1, 1.7 + k, 113, 17), ("y", 2, {"held": 1}, 1, 2.9 + k, 131, 23)] * 3
+             for k, a in enumerate("abcde")}
+    data = episode_data(write_episode(tmp_path / "five.mcap", plans))
+    lanes = [plan_lane("sync", None, f"lognormal:sigma={s}", seed) for s in (0.3, 0.9) for seed in (0, 1)]
+    res = replay_results([data, data], LaneSet(lanes))
+    m = Metrics(res, PriceTable.default())
+    starts = np.arange(0, m.ep_of.size, data.n_agents)
+    assert np.array_equal(m.episode["wait_s"], np.add.reduceat(m.agent["wait_s"], starts))
+    assert np.array_equal(m.episode["cost_usd"], np.add.reduceat(m.agent["cost_usd"], starts))
+    one = Metrics(res.lane(1), PriceTable.default())
+    assert np.array_equal(one.episode["wait_s"], m.episode["wait_s"][2:4])
