@@ -59,7 +59,8 @@ def expect_items(name: str, value: Any, kinds: type | tuple[type, ...], expected
         raise ConfigError(f"{name}: expected a list of {expected}; got {shown(value)}")
     items = list(value)
     for k, item in enumerate(items):
-        expect(f"{name}[{k}]", item, kinds, expected)
+        if not _is(item, kinds):
+            expect(f"{name}[{k}]", item, kinds, expected)
     return items
 
 

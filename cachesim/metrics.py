@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from functools import cached_property
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
@@ -99,6 +98,21 @@ def _sum_runs(x: np.ndarray, starts: np.ndarray, lengths: np.ndarray, distinct: 
     return out
 
 
+class _lazy:
+    """``functools.cached_property`` without its lock: Python 3.11 takes an RLock at every first
+    read, and the totals of one ``replay()`` call read five of them (a tenth of their time on a
+    folder of five episodes)."""
+
+    def __init__(self, fn: Callable[[Any], Any]) -> None:
+        self.fn, self.name, self.__doc__ = fn, fn.__name__, fn.__doc__
+
+    def __get__(self, obj: Any, cls: type | None = None) -> Any:
+        if obj is None:
+            return self
+        value = obj.__dict__[self.name] = self.fn(obj)
+        return value
+
+
 _END_US, _END_STEP = int(S.END_US), int(S.END_STEP)
 _K = SimpleNamespace(**{m.name: int(m) for m in C})
 """The counters' columns as plain ints (indexing with them is cheaper than with the enum)."""
@@ -149,6 +163,15 @@ class _Episodes(NamedTuple):
                    np.array(col[8], dtype=i64), list(col[9]), list(col[10]))
 
 
+class _Rule(NamedTuple):
+    """The success rule's constant inputs for each replay: its episode's sub-goals as floats,
+    whether it has any, whether its reference run finished any."""
+
+    total: np.ndarray
+    has_total: np.ndarray
+    ref_pos: np.ndarray
+
+
 class _Layout(NamedTuple):
     """Where each replay's rows are, for ``n_lanes`` lanes over a list of episodes: the episodes'
     statics, each replay's episode and agents, each agent row's replay, where each replay's
@@ -162,6 +185,7 @@ class _Layout(NamedTuple):
     ep_of: np.ndarray
     starts: np.ndarray
     lengths: list[int]
+    rule: _Rule
     datas: tuple[Any, ...]
     """The episodes (held, so that no other object takes the id of one while this is kept)."""
 
@@ -182,8 +206,9 @@ def _layout(datas: Sequence[Any], n_lanes: int) -> _Layout:
         starts = np.zeros(ep_row.size, dtype=np.int64)
         np.cumsum(n_ag[:-1], out=starts[1:])
         rows = _Episodes(n_ag, np.tile(eps.ref_dec, n_lanes), *(x[ep_row] for x in eps[2:9]), eps.ids, eps.benchmarks)
+        rule = _Rule(rows.total.astype(np.float64), rows.total != 0, rows.ref > 0)
         hit = remember(kept, key, _Layout(eps, rows, ep_row, n_ag, np.repeat(np.arange(ep_row.size, dtype=np.int64), n_ag),
-                                          starts, sorted(set(eps.n_agents.tolist())), tuple(datas)), _LAYOUTS_KEPT)
+                                          starts, sorted(set(eps.n_agents.tolist())), rule, tuple(datas)), _LAYOUTS_KEPT)
     return hit
 
 
@@ -206,6 +231,7 @@ class Metrics:
         self.ep_of = ep_of = lay.ep_of
         """Each agent row's replay."""
         self._runs = (lay.starts, lay.n_ag, lay.lengths)
+        self._rule = lay.rule
         c = res.c
         _check_counters(c, ep_of, lambda row: res.datas[int(ep_row[row])].info.episode_id)
         rate: dict[str, tuple[float, float]] = {}
@@ -215,41 +241,50 @@ class Metrics:
                 if name not in rate:
                     rate[name] = (prices.cost_usd(name, 1_000_000, 0), prices.cost_usd(name, 0, 1_000_000))
             per_model.append((*rate[models[0]], *rate[models[1]]))
-        # cost of each agent: (target tokens x rates) / 1e6 + (draft tokens x rates) / 1e6
         if len(set(per_model)) > 1:
             rates = np.array(per_model, dtype=np.float64)[res.model][ep_of]
         else:
             rates = np.array(per_model[0] if per_model else (0.0,) * 4, dtype=np.float64)
         x = c[:, _TOK] * rates
-        self._cost = (x[:, 0] + x[:, 1]) / 1e6 + (x[:, 2] + x[:, 3]) / 1e6
+        t = x[:, 0::2] + x[:, 1::2]
+        t /= 1e6
+        f = self._f = np.empty((c.shape[0], 3), dtype=np.float64)
+        """Each agent row's float columns: cost, wait, and wait per miss x misses (what an
+        episode sums)."""
+        np.add(t[:, 0], t[:, 1], out=f[:, 0])
+        np.divide(c[:, _K.WAIT_US], US, out=f[:, 1])
+        misses = c[:, _K.MISS]
+        np.divide(c[:, _K.MISS_WAIT_US], US, out=f[:, 2])
+        np.divide(f[:, 2], misses, out=f[:, 2], where=misses != 0)
+        f[:, 2] *= misses
+        self._cost = f[:, 0]
+        """Each agent row's cost: (target tokens x rates) / 1e6 + (draft tokens x rates) / 1e6."""
         self._c = c
         self._s = res.s
-        self._steps_ep = np.maximum(res.s[:, _END_STEP], 0)
         self._eb = res.entry_bytes
 
-    @cached_property
+    @_lazy
+    def _steps_ep(self) -> np.ndarray:
+        return np.maximum(self._s[:, _END_STEP], 0)
+
+    @_lazy
     def totals(self) -> dict[str, Any]:
         """Totals over every replay (:func:`aggregate`)."""
         return _aggregate(self._core, self.n, self._sums)
 
-    @cached_property
+    @_lazy
     def _parts(self) -> tuple:
         """The sums of each replay's agent rows: counters (integers: exact in any order) and the
         float columns (cost, wait, wait per miss x misses, summed by ``np.add.reduceat`` as they
         always were, so they round the same)."""
-        c = self._c
         runs = self._runs
-        sc = _sum_runs(c, *runs)
-        misses = c[:, _K.MISS]
-        f = np.empty((c.shape[0], 3), dtype=np.float64)
-        f[:, 0] = self._cost
-        np.divide(c[:, _K.WAIT_US], US, out=f[:, 1])
-        f[:, 2] = _div(c[:, _K.MISS_WAIT_US] / US, misses) * misses
+        sc = _sum_runs(self._c, *runs)
+        f = self._f
         floats = np.add.reduceat(f, runs[0], axis=0) if len(f) else np.zeros((self.n, 3))
         fp = sc[:, _K.ENTRIES] * self._eb
         return sc, fp, floats, self._s[:, _END_US], self._s[:, _END_STEP]
 
-    @cached_property
+    @_lazy
     def _sums(self) -> dict[str, int]:
         sc, fp, _, _, end_step = self._parts
         tot = sc.sum(axis=0).tolist()
@@ -263,21 +298,22 @@ class Metrics:
             sums[k] = tot[ci]
         return sums
 
-    @cached_property
+    @_lazy
     def _success(self) -> np.ndarray:
         """Each replay's success under its episode's rule (see the module docstring)."""
         sc = self._parts[0]
-        e = self._rows
-        cr, done = sc[:, _K.SUBGOALS], sc[:, _K.ROWS_DONE]
-        fraction = _div(cr.astype(np.float64), e.total.astype(np.float64))
-        complete = (cr >= e.ref) & ((e.ref > 0) | (e.rows - done == 0))
-        return np.where(e.fraction, fraction, np.where(e.reaches & complete, 1.0, 0.0))
+        e, r = self._rows, self._rule
+        cr = sc[:, _K.SUBGOALS]
+        fraction = np.divide(cr, r.total, out=np.zeros(cr.shape, dtype=np.float64), where=r.has_total)
+        complete = (cr >= e.ref) & (r.ref_pos | (sc[:, _K.ROWS_DONE] == e.rows))
+        return np.where(e.fraction, fraction, e.reaches & complete)
 
-    @cached_property
+    @_lazy
     def _core(self) -> dict[str, Any]:
         """The episode columns the totals are computed from."""
         sc, _, floats, end_us, _ = self._parts
         misses = sc[:, _K.MISS]
+        per_miss = _div(floats[:, 2], misses)
         return {
             "success": self._success,
             "latency_s": end_us / US,
@@ -285,11 +321,11 @@ class Metrics:
             "cost_usd": floats[:, 0],
             "wait_s": floats[:, 1],
             "misses": misses,
-            "fallback_wait_s": _div(floats[:, 2], misses) * misses,
-            "fallback_latency_s": _div(floats[:, 2], misses),
+            "fallback_wait_s": per_miss * misses,
+            "fallback_latency_s": per_miss,
         }
 
-    @cached_property
+    @_lazy
     def agent(self) -> dict[str, Any]:
         """One row per replay and agent (built when first read: totals and episode columns
         come from the counters directly)."""
@@ -325,7 +361,7 @@ class Metrics:
             a[k] = c[:, col]
         return a
 
-    @cached_property
+    @_lazy
     def episode(self) -> dict[str, Any]:
         """One row per replay: the sums of the agent columns and the episode's own."""
         n = self.n
@@ -459,55 +495,55 @@ def _empty_plans() -> pl.DataFrame:
 
 def aggregate(episodes: pl.DataFrame) -> dict[str, Any]:
     """Totals over the rows of an ``episodes`` frame (see :class:`Metrics`)."""
-    return _aggregate({k: episodes[k].to_numpy() for k in episodes.columns}, episodes.height)
+    e = {k: episodes[k].to_numpy() for k in episodes.columns}
+    return _aggregate(e, episodes.height, {k: int(np.sum(e[k])) for k in _SUMMED if k in e})
 
 
-def _aggregate(e: dict[str, Any], n: int, sums: dict[str, int] | None = None) -> dict[str, Any]:
-    """Totals over episodes: counts, tokens, cost, wall-clock seconds as if run back to back,
-    and means (success rate, latency per episode). Floats are summed with :func:`math.fsum`,
-    so the totals do not depend on the summation order."""
+_SUMMED = ("input_tokens", "output_tokens", "llm_calls", "decisions", "hits", "wrong_hits", "misses", "right_hits",
+           "steps", "wasted_steps", "cache_entries", "footprint_bytes", *EXTRA_COUNTERS)
+"""The integer columns whose totals are their sums."""
+
+
+def _fsum(v: Any) -> float:
+    return math.fsum(v if isinstance(v, list) else np.asarray(v, dtype=np.float64).tolist())
+
+
+def _aggregate(e: dict[str, Any], n: int, sums: dict[str, int]) -> dict[str, Any]:
+    """Totals over episodes (``e``: their columns; ``sums``: the totals of :data:`_SUMMED`):
+    counts, tokens, cost, wall-clock seconds as if run back to back, and means (success rate,
+    latency per episode). Floats are summed with :func:`math.fsum`, so the totals do not depend
+    on the summation order."""
     if n == 0:
         return {k: 0 for k in AGGREGATE_KEYS} | {"episodes": 0}
-
-    def tot(k: str) -> int:
-        if sums is not None and k in sums:
-            return int(sums[k])
-        return int(np.sum(e[k]))
-
-    def ftot(k: str) -> float:
-        v = e[k]
-        return math.fsum(v if isinstance(v, list) else np.asarray(v, dtype=np.float64).tolist())
-
-    dec = tot("decisions")
-    hits = tot("hits")
-    misses = tot("misses")
-    latency = ftot("latency_s")
+    dec, hits, misses = sums["decisions"], sums["hits"], sums["misses"]
+    latency = _fsum(e["latency_s"])
+    fallback = _fsum(e["fallback_wait_s"]) if "fallback_wait_s" in e else math.fsum(
+        (np.asarray(e["fallback_latency_s"]) * np.asarray(e["misses"])).tolist())
     out: dict[str, Any] = {
-        "success_rate": ftot("success") / n,
+        "success_rate": _fsum(e["success"]) / n,
         "latency_s": latency,
-        "input_tokens": tot("input_tokens"),
-        "output_tokens": tot("output_tokens"),
-        "cost_usd": ftot("cost_usd"),
-        "llm_calls": tot("llm_calls"),
+        "input_tokens": sums["input_tokens"],
+        "output_tokens": sums["output_tokens"],
+        "cost_usd": _fsum(e["cost_usd"]),
+        "llm_calls": sums["llm_calls"],
         "decisions": dec,
         "hits": hits,
         "hit_rate": hits / dec if dec else 0.0,
-        "wrong_hits": tot("wrong_hits"),
+        "wrong_hits": sums["wrong_hits"],
         "misses": misses,
-        "right_hits": tot("right_hits"),
+        "right_hits": sums["right_hits"],
         "episodes": n,
         "latency_s_per_episode": latency / n,
-        "steps": tot("steps"),
-        "wasted_steps": tot("wasted_steps"),
-        "fallback_latency_s": (ftot("fallback_wait_s") if "fallback_wait_s" in e else math.fsum(
-            (np.asarray(e["fallback_latency_s"]) * np.asarray(e["misses"])).tolist())) / misses if misses else 0.0,
-        "wait_s": ftot("wait_s"),
-        "reference_success_rate": ftot("reference_success") / n,
-        "cache_entries_per_episode": tot("cache_entries") / n,
-        "footprint_bytes_per_episode": tot("footprint_bytes") / n,
+        "steps": sums["steps"],
+        "wasted_steps": sums["wasted_steps"],
+        "fallback_latency_s": fallback / misses if misses else 0.0,
+        "wait_s": _fsum(e["wait_s"]),
+        "reference_success_rate": _fsum(e["reference_success"]) / n,
+        "cache_entries_per_episode": sums["cache_entries"] / n,
+        "footprint_bytes_per_episode": sums["footprint_bytes"] / n,
     }
     for k in EXTRA_COUNTERS:
-        out[k] = tot(k)
+        out[k] = sums[k]
     return out
 
 

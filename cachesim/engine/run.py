@@ -94,6 +94,8 @@ class LaneResults:
 
     def lane(self, k: int) -> LaneResults:
         """Lane ``k``'s rows (views of these)."""
+        if self.n_lanes == 1 and k == 0:
+            return self
         n, a = len(self.datas), self.agent_off[-1]
         rows = slice(k * n, (k + 1) * n)
         return LaneResults(self.datas, 1, self.s[rows], self.c[k * a:(k + 1) * a], self.model[rows], self.models,
@@ -602,6 +604,8 @@ _ERRORS = {
 _EV_PL = [L.H.EVENTS, L.H.PLANS]
 _ERR, _N_EV, _N_PL, _E_NEED, _E_OK = int(L.S.ERR), int(L.S.N_EV), int(L.S.N_PL), int(L.E_NEED), int(L.E_OK)
 _HEAD = [_ERR, _N_EV, _N_PL]
+_LOG_ROWS = [_N_EV, _N_PL]
+assert _E_OK == 0  # a replay failed where its error is not zero
 
 
 @dataclass
@@ -774,15 +778,24 @@ class _Batch:
             first = np.repeat(lanes * n_a + off_of[eps] - (np.cumsum(lens) - lens), lens)
             return first + np.arange(first.size, dtype=np.int64)
 
+        self.logs: list[list[tuple[int, int, int]]] = []
+        """For each run, where each of its replays' logs go and start: its row of
+        :class:`LaneResults`, its first row in the run's decision and plan logs."""
         for part in by_fn.values():
             k = 0
             for lst, n in _lists_of([c.item() for _, c in part], part[0][1].fn, part[0][1].g.compiled):
                 calls = part[k:k + n]
                 lanes = np.concatenate([np.asarray(c.g.lanes, dtype=np.int64) for _, c in calls])
                 eps = np.concatenate([np.full(len(c.g.lanes), e, dtype=np.int64) for e, c in calls])
-                self.runs.append((part[0][1].fn, lst, *self._offsets(calls), lanes * n_e + eps,
-                                  agent_rows(lanes, eps)))
+                run = (part[0][1].fn, lst, *self._offsets(calls), lanes * n_e + eps, agent_rows(lanes, eps))
+                self.runs.append(run)
+                self.logs.append([(lane * n_e + e, e0 + i * cap_ev, p0 + i * cap_pl)
+                                  for (e, c), (_, _, e0, p0, _, cap_ev, cap_pl) in zip(calls, run[3].tolist(), strict=True)
+                                  for i, lane in enumerate(c.g.lanes)])
                 k += n
+        self.whole = len(self.runs) == 1 and bool(np.array_equal(self.runs[0][5], np.arange(n_lanes * n_e))
+                                                  and np.array_equal(self.runs[0][6], np.arange(n_lanes * n_a)))
+        """Whether one run replays every row in order (its outputs are then the results' arrays)."""
         pairs = np.array([(i, k, e) for e, p in enumerate(plans) if p.alias is not None
                           for i, k in enumerate(p.alias) if k != i], dtype=np.int64).reshape(-1, 3)
         dst, src = pairs[:, 0] * n_e + pairs[:, 2], pairs[:, 1] * n_e + pairs[:, 2]
@@ -813,32 +826,32 @@ class _Batch:
 
     def run(self) -> LaneResults:
         n_e, n_a = self.n_episodes, self.agent_off[-1]
-        S_all = np.empty((self.n_lanes * n_e, L.N_S), dtype=np.int64)
-        C_all = np.empty((self.n_lanes * n_a, L.N_C), dtype=np.int64)
-        ev = [_NO_LOG["ev"]] * S_all.shape[0] if self.record else None
-        pl = [_NO_LOG["pl"]] * S_all.shape[0] if self.record else None
-        for fn, lst, calls, off, (n_s, n_c, n_ev, n_pl), dest_s, dest_c in self.runs:
+        if not self.whole:
+            S_all = np.empty((self.n_lanes * n_e, L.N_S), dtype=np.int64)
+            C_all = np.empty((self.n_lanes * n_a, L.N_C), dtype=np.int64)
+        ev = [_NO_LOG["ev"]] * (self.n_lanes * n_e) if self.record else None
+        pl = [_NO_LOG["pl"]] * (self.n_lanes * n_e) if self.record else None
+        for (fn, lst, calls, off, (n_s, n_c, n_ev, n_pl), dest_s, dest_c), logs in zip(self.runs, self.logs, strict=True):
             OUT_S = np.zeros((n_s, L.N_S), dtype=np.int64)
             OUT_C = np.zeros((n_c, L.N_C), dtype=np.int64)
             OUT_EV = np.empty((n_ev, L.EV_COLS), dtype=np.int64)
             OUT_PL = np.empty((n_pl, L.PL_COLS), dtype=np.int64)
             fn(lst, OUT_S, OUT_C, OUT_EV, OUT_PL, off)
-            S_all[dest_s] = OUT_S
-            C_all[dest_c] = OUT_C
-            failed = bool((OUT_S[:, _ERR] != _E_OK).any())
-            if not (failed or ev is not None):
+            if self.whole:
+                S_all, C_all = OUT_S, OUT_C
+            else:
+                S_all[dest_s] = OUT_S
+                C_all[dest_c] = OUT_C
+            if ev is not None and pl is not None:
+                for (row, e0, p0), (k_ev, k_pl) in zip(logs, OUT_S[:, _LOG_ROWS].tolist(), strict=True):
+                    ev[row] = OUT_EV[e0:e0 + k_ev]
+                    pl[row] = OUT_PL[p0:p0 + k_pl]
+            if not OUT_S[:, _ERR].any():
                 continue
             heads = OUT_S[:, _HEAD].tolist()
-            for (e, c), (s0, _, e0, p0, _, cap_ev, cap_pl) in zip(calls, off.tolist(), strict=True):
+            for (e, c), (s0, *_) in zip(calls, off.tolist(), strict=True):
                 lanes = c.g.lanes
-                if ev is not None and pl is not None:
-                    for i, lane in enumerate(lanes):
-                        _, k_ev, k_pl = heads[s0 + i]
-                        at = e0 + i * cap_ev
-                        ev[lane * n_e + e] = OUT_EV[at:at + k_ev]
-                        at = p0 + i * cap_pl
-                        pl[lane * n_e + e] = OUT_PL[at:at + k_pl]
-                if failed and any(heads[s0 + i][0] != _E_OK for i in range(len(lanes))):
+                if any(heads[s0 + i][0] != _E_OK for i in range(len(lanes))):
                     again: dict[int, JobResult] = {}
                     c.retry(c.check(OUT_S[s0:s0 + len(lanes)]), again)
                     for lane, r in again.items():
