@@ -42,6 +42,7 @@ from cachesim.engine.run import JobResult, LaneResults
 from cachesim.episode_data import US
 from cachesim.errors import ConfigError
 from cachesim.pricing import PriceTable
+from cachesim.replay_sums import COST, replay_sums
 
 UNDO = "(undo)"
 """The plan type of the steps an agent spends undoing a wrong plan, in the plan log."""
@@ -61,41 +62,16 @@ def _div(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _check_counters(c: np.ndarray, ep_of: np.ndarray, episode_of: Callable[[int], str]) -> None:
+def _check_counters(c: np.ndarray, negative: int, ep_of: np.ndarray, episode_of: Callable[[int], str]) -> None:
     """Every counter is a count, a number of tokens or of microseconds, so a negative one means
     64-bit arithmetic wrapped (inputs beyond the format's bounds or a delay model's): refuse it
-    rather than report a wrong number (``ep_of``: each counter row's replay, ``episode_of``: a
-    replay's episode id)."""
-    if c.size and c.min() < 0:
-        row, col = map(int, np.argwhere(c < 0)[0])
+    rather than report a wrong number (``negative``: the first negative counter, as
+    :func:`~cachesim.replay_sums.replay_sums` finds it, -1: none; ``ep_of``: each counter row's
+    replay, ``episode_of``: a replay's episode id)."""
+    if negative >= 0:
+        row, col = divmod(negative, c.shape[1])
         raise ConfigError(f"episode {episode_of(int(ep_of[row]))!r}: the replay's {C(col).name.lower()} counter "
                           f"overflowed ({int(c[row, col])}); the trace or the delay model's parameters are out of range")
-
-
-def _sum_runs(x: np.ndarray, starts: np.ndarray, lengths: np.ndarray, distinct: Sequence[int]) -> np.ndarray:
-    """Rows ``starts[i]`` to ``starts[i] + lengths[i]`` of the integer array ``x`` (consecutive
-    runs that cover it) summed for each ``i``, for all the runs of one length at once
-    (``distinct``: the lengths there are). Integers only: ``np.add.reduceat`` adds a run of three
-    or more float rows in an order of its own, and floats summed in another order round
-    otherwise (the rows of a sweep changed in their last digits)."""
-    if len(distinct) == 1 and distinct[0] > 0:
-        n = distinct[0]
-        runs = x.reshape(len(starts), n, x.shape[1])
-        acc = runs[:, 0].copy()
-        for k in range(1, n):
-            acc += runs[:, k]
-        return acc
-    out = np.zeros((len(starts), x.shape[1]), dtype=x.dtype)
-    for n in distinct:
-        if n == 0:
-            continue
-        idx = np.flatnonzero(lengths == n)
-        at = starts[idx]
-        acc = x[at]
-        for k in range(1, n):
-            acc += x[at + k]
-        out[idx] = acc
-    return out
 
 
 class _lazy:
@@ -116,9 +92,6 @@ class _lazy:
 _END_US, _END_STEP = int(S.END_US), int(S.END_STEP)
 _K = SimpleNamespace(**{m.name: int(m) for m in C})
 """The counters' columns as plain ints (indexing with them is cheaper than with the enum)."""
-_TOK = slice(_K.IN_TOK_TARGET, _K.OUT_TOK_DRAFT + 1)
-"""Input and output tokens of the target model, then of the draft (the order of ``rates``)."""
-assert (_K.OUT_TOK_TARGET, _K.IN_TOK_DRAFT, _K.OUT_TOK_DRAFT) == tuple(_K.IN_TOK_TARGET + k for k in (1, 2, 3))
 
 
 def _static(data: Any) -> tuple:
@@ -163,19 +136,10 @@ class _Episodes(NamedTuple):
                    np.array(col[8], dtype=i64), list(col[9]), list(col[10]))
 
 
-class _Rule(NamedTuple):
-    """The success rule's constant inputs for each replay: its episode's sub-goals as floats,
-    whether it has any, whether its reference run finished any."""
-
-    total: np.ndarray
-    has_total: np.ndarray
-    ref_pos: np.ndarray
-
-
 class _Layout(NamedTuple):
     """Where each replay's rows are, for ``n_lanes`` lanes over a list of episodes: the episodes'
-    statics, each replay's episode and agents, each agent row's replay, where each replay's
-    agent rows start and the numbers of agents there are."""
+    statics, each replay's episode and agents, each agent row's replay and where each replay's
+    agent rows start."""
 
     eps: _Episodes
     rows: _Episodes
@@ -184,8 +148,10 @@ class _Layout(NamedTuple):
     n_ag: np.ndarray
     ep_of: np.ndarray
     starts: np.ndarray
-    lengths: list[int]
-    rule: _Rule
+    rule: np.ndarray
+    """Each replay's success rule inputs (:data:`cachesim.replay_sums.FRACTION`...)."""
+    one_rate: np.ndarray
+    """Each agent row's price row when all of them have the same models (zeros)."""
     datas: tuple[Any, ...]
     """The episodes (held, so that no other object takes the id of one while this is kept)."""
 
@@ -206,9 +172,10 @@ def _layout(datas: Sequence[Any], n_lanes: int) -> _Layout:
         starts = np.zeros(ep_row.size, dtype=np.int64)
         np.cumsum(n_ag[:-1], out=starts[1:])
         rows = _Episodes(n_ag, np.tile(eps.ref_dec, n_lanes), *(x[ep_row] for x in eps[2:9]), eps.ids, eps.benchmarks)
-        rule = _Rule(rows.total.astype(np.float64), rows.total != 0, rows.ref > 0)
-        hit = remember(kept, key, _Layout(eps, rows, ep_row, n_ag, np.repeat(np.arange(ep_row.size, dtype=np.int64), n_ag),
-                                          starts, sorted(set(eps.n_agents.tolist())), rule, tuple(datas)), _LAYOUTS_KEPT)
+        rule = np.stack([rows.fraction, rows.total, rows.ref, rows.rows, rows.reaches], axis=1).astype(np.int64)
+        ep_of = np.repeat(np.arange(ep_row.size, dtype=np.int64), n_ag)
+        hit = remember(kept, key, _Layout(eps, rows, ep_row, n_ag, ep_of, starts, rule,
+                                          np.zeros(ep_of.size, dtype=np.int64), tuple(datas)), _LAYOUTS_KEPT)
     return hit
 
 
@@ -230,10 +197,7 @@ class Metrics:
         self._n_ag = lay.n_ag
         self.ep_of = ep_of = lay.ep_of
         """Each agent row's replay."""
-        self._runs = (lay.starts, lay.n_ag, lay.lengths)
-        self._rule = lay.rule
         c = res.c
-        _check_counters(c, ep_of, lambda row: res.datas[int(ep_row[row])].info.episode_id)
         rate: dict[str, tuple[float, float]] = {}
         per_model = []
         for models in res.models:
@@ -241,24 +205,13 @@ class Metrics:
                 if name not in rate:
                     rate[name] = (prices.cost_usd(name, 1_000_000, 0), prices.cost_usd(name, 0, 1_000_000))
             per_model.append((*rate[models[0]], *rate[models[1]]))
-        if len(set(per_model)) > 1:
-            rates = np.array(per_model, dtype=np.float64)[res.model][ep_of]
-        else:
-            rates = np.array(per_model[0] if per_model else (0.0,) * 4, dtype=np.float64)
-        x = c[:, _TOK] * rates
-        t = x[:, 0::2] + x[:, 1::2]
-        t /= 1e6
-        f = self._f = np.empty((c.shape[0], 3), dtype=np.float64)
-        """Each agent row's float columns: cost, wait, and wait per miss x misses (what an
-        episode sums)."""
-        np.add(t[:, 0], t[:, 1], out=f[:, 0])
-        np.divide(c[:, _K.WAIT_US], US, out=f[:, 1])
-        misses = c[:, _K.MISS]
-        np.divide(c[:, _K.MISS_WAIT_US], US, out=f[:, 2])
-        np.divide(f[:, 2], misses, out=f[:, 2], where=misses != 0)
-        f[:, 2] *= misses
-        self._cost = f[:, 0]
+        rates = np.array(per_model or [(0.0,) * 4], dtype=np.float64)
+        rate_of = res.model[ep_of] if len(set(per_model)) > 1 else lay.one_rate
+        self._f, sc, fs, success, neg = replay_sums(c, lay.starts, lay.n_ag, rates, rate_of, lay.rule)
+        _check_counters(c, neg, ep_of, lambda row: res.datas[int(ep_row[row])].info.episode_id)
+        self._cost = self._f[:, COST]
         """Each agent row's cost: (target tokens x rates) / 1e6 + (draft tokens x rates) / 1e6."""
+        self._sc, self._fs, self._success = sc, fs, success
         self._c = c
         self._s = res.s
         self._eb = res.entry_bytes
@@ -274,15 +227,10 @@ class Metrics:
 
     @_lazy
     def _parts(self) -> tuple:
-        """The sums of each replay's agent rows: counters (integers: exact in any order) and the
-        float columns (cost, wait, wait per miss x misses, summed by ``np.add.reduceat`` as they
-        always were, so they round the same)."""
-        runs = self._runs
-        sc = _sum_runs(self._c, *runs)
-        f = self._f
-        floats = np.add.reduceat(f, runs[0], axis=0) if len(f) else np.zeros((self.n, 3))
-        fp = sc[:, _K.ENTRIES] * self._eb
-        return sc, fp, floats, self._s[:, _END_US], self._s[:, _END_STEP]
+        """Each replay's summed counters, footprint, summed float columns (cost, wait, wait per
+        miss x misses: :mod:`cachesim.replay_sums`), wall-clock end and steps."""
+        sc = self._sc
+        return sc, sc[:, _K.ENTRIES] * self._eb, self._fs, self._s[:, _END_US], self._s[:, _END_STEP]
 
     @_lazy
     def _sums(self) -> dict[str, int]:
@@ -297,16 +245,6 @@ class Metrics:
         for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
             sums[k] = tot[ci]
         return sums
-
-    @_lazy
-    def _success(self) -> np.ndarray:
-        """Each replay's success under its episode's rule (see the module docstring)."""
-        sc = self._parts[0]
-        e, r = self._rows, self._rule
-        cr = sc[:, _K.SUBGOALS]
-        fraction = np.divide(cr, r.total, out=np.zeros(cr.shape, dtype=np.float64), where=r.has_total)
-        complete = (cr >= e.ref) & (r.ref_pos | (sc[:, _K.ROWS_DONE] == e.rows))
-        return np.where(e.fraction, fraction, e.reaches & complete)
 
     @_lazy
     def _core(self) -> dict[str, Any]:

@@ -348,10 +348,21 @@ def test_agenticcache_prepare_reads_only_its_structural_knobs(corpus: tuple[list
                 assert _content(ac.prepare(data, dataclasses.replace(cfg, **knobs))) == want, (loop, knobs)
 
 
-def test_an_episodes_float_sums_over_its_agents_round_as_reduceat(tmp_path: Path) -> None:
-    """An episode's cost and wait are its agents' summed by ``np.add.reduceat``, whose order for
-    three or more agents is its own (summing them in agent order changed a sweep's rows in their
-    last digits): for one lane and for many lanes replayed together."""
+def _first_plus_rest(v: list[float]) -> float:
+    """``v[0] + (v[1] + v[2] + ...)``, added one by one (``sum`` compensates on Python 3.12)."""
+    if len(v) == 1:
+        return v[0]
+    rest = v[1]
+    for x in v[2:]:
+        rest += x
+    return v[0] + rest
+
+
+def test_an_episodes_float_sums_add_its_first_agent_to_the_others_in_order(tmp_path: Path) -> None:
+    """An episode's cost and wait are its first agent's value plus the sum of the others' in
+    agent order (docs/model.md), the order of ``np.add.reduceat`` that computed them before (a
+    sum in plain agent order changed a sweep's rows in their last digits): for one lane and for
+    many lanes replayed together."""
     from cachesim.engine import LaneSet, replay_results
     from cachesim.metrics import Metrics
     from cachesim.pricing import PriceTable
@@ -364,7 +375,55 @@ def test_an_episodes_float_sums_over_its_agents_round_as_reduceat(tmp_path: Path
     res = replay_results([data, data], LaneSet(lanes))
     m = Metrics(res, PriceTable.default())
     starts = np.arange(0, m.ep_of.size, data.n_agents)
-    assert np.array_equal(m.episode["wait_s"], np.add.reduceat(m.agent["wait_s"], starts))
-    assert np.array_equal(m.episode["cost_usd"], np.add.reduceat(m.agent["cost_usd"], starts))
+    for col in ("wait_s", "cost_usd"):
+        per_agent = m.agent[col].reshape(-1, data.n_agents).tolist()
+        want = [_first_plus_rest(v) for v in per_agent]
+        assert m.episode[col].tolist() == want
+        assert np.array_equal(m.episode[col], np.add.reduceat(m.agent[col], starts))
     one = Metrics(res.lane(1), PriceTable.default())
     assert np.array_equal(one.episode["wait_s"], m.episode["wait_s"][2:4])
+
+
+def test_replay_sums_compiled_is_its_plain_python_and_the_documented_rule() -> None:
+    """The compiled sums of :mod:`cachesim.replay_sums` are bit for bit those of the same
+    function run as plain Python (no fused multiply-add, no reordering) and those of the rules
+    written out here: per agent ``(in x p_in + out x p_out) / 1e6`` for the target plus the same
+    for the draft, wait / 1e6, and the wait per miss x misses; per replay the first agent plus the
+    others in order; success by the episode's rule."""
+    from cachesim.engine.layout import C
+    from cachesim.replay_sums import replay_sums
+
+    rng = np.random.default_rng(7)
+    n_agents = rng.integers(0, 11, size=40)
+    starts = np.concatenate([[0], np.cumsum(n_agents)[:-1]])
+    c = rng.integers(0, 10 ** rng.integers(1, 15), size=(int(n_agents.sum()), len(C)))
+    c[rng.random(c.shape[0]) < 0.3, C.MISS] = 0
+    rates = rng.random((3, 4)) * 10
+    rate_of = rng.integers(0, 3, size=c.shape[0])
+    rule = np.stack([rng.integers(0, 2, 40), rng.integers(0, 4, 40), rng.integers(0, 3, 40),
+                     rng.integers(0, 3, 40), rng.integers(0, 2, 40)], axis=1)
+    c[:, C.SUBGOALS] = rng.integers(0, 3, size=c.shape[0])
+    got = replay_sums(c, starts, n_agents, rates, rate_of, rule)
+    plain = replay_sums.py_func(c, starts, n_agents, rates, rate_of, rule)
+    for x, y in zip(got[:4], plain[:4], strict=True):
+        assert np.array_equal(x, y)
+    assert got[4] == plain[4] == -1
+    f, sc, fs, success, _ = got
+    for k, row in enumerate(c.tolist()):
+        p = rates[rate_of[k]].tolist()
+        cost = (row[C.IN_TOK_TARGET] * p[0] + row[C.OUT_TOK_TARGET] * p[1]) / 1e6 \
+            + (row[C.IN_TOK_DRAFT] * p[2] + row[C.OUT_TOK_DRAFT] * p[3]) / 1e6
+        m = row[C.MISS]
+        assert f[k].tolist() == [cost, row[C.WAIT_US] / 1e6, row[C.MISS_WAIT_US] / 1e6 / m * m if m else 0.0]
+    for r, (first, n) in enumerate(zip(starts.tolist(), n_agents.tolist(), strict=True)):
+        rows = f[first:first + n].T.tolist()
+        assert fs[r].tolist() == [_first_plus_rest(v) if n else 0.0 for v in rows]
+        assert sc[r].tolist() == c[first:first + n].sum(axis=0).tolist()
+        fraction, total, ref, ref_rows, reaches = rule[r].tolist()
+        done, rows_done = int(sc[r, C.SUBGOALS]), int(sc[r, C.ROWS_DONE])
+        if fraction:
+            assert success[r] == (done / total if total else 0.0)
+        else:
+            assert success[r] == float(bool(reaches) and done >= ref and (ref > 0 or rows_done == ref_rows))
+    c[3, C.WAIT_US] = -1
+    assert replay_sums(c, starts, n_agents, rates, rate_of, rule)[4] == 3 * len(C) + int(C.WAIT_US)

@@ -350,13 +350,21 @@ def test_5_a_wrapped_counter_is_refused_not_reported() -> None:
     from cachesim.engine.layout import C
     from cachesim.errors import ConfigError
     from cachesim.metrics import _check_counters
+    from cachesim.replay_sums import replay_sums
 
     c = np.zeros((2, len(C)), dtype=np.int64)
     ids = ["e6", "e7"]
-    _check_counters(c, np.array([0, 1]), ids.__getitem__)
+    one = np.ones(2, dtype=np.int64)
+
+    def check() -> None:
+        negative = replay_sums(c, np.arange(2), one, np.zeros((1, 4)), np.zeros(2, dtype=np.int64),
+                               np.zeros((2, 5), dtype=np.int64))[-1]
+        _check_counters(c, negative, np.array([0, 1]), ids.__getitem__)
+
+    check()
     c[1, C.WAIT_US] = -(2 ** 63)
     with pytest.raises(ConfigError, match="episode 'e7': the replay's wait_us counter overflowed"):
-        _check_counters(c, np.array([0, 1]), ids.__getitem__)
+        check()
 
 
 # -- 10. a killed synth leaves no corpus that looks complete ---------------------------------
