@@ -36,13 +36,13 @@ from typing import Any, NamedTuple
 import numpy as np
 import polars as pl
 
+import cachesim.replay_sums as RS
 from cachesim.bounded import remember
 from cachesim.engine.layout import END_NAMES, EXTRA_COUNTERS, K_WAIT, KIND_NAMES, C, S
 from cachesim.engine.run import JobResult, LaneResults
 from cachesim.episode_data import US
 from cachesim.errors import ConfigError
 from cachesim.pricing import PriceTable
-from cachesim.replay_sums import COST, replay_sums
 
 UNDO = "(undo)"
 """The plan type of the steps an agent spends undoing a wrong plan, in the plan log."""
@@ -207,11 +207,11 @@ class Metrics:
             per_model.append((*rate[models[0]], *rate[models[1]]))
         rates = np.array(per_model or [(0.0,) * 4], dtype=np.float64)
         rate_of = res.model[ep_of] if len(set(per_model)) > 1 else lay.one_rate
-        self._f, sc, fs, success, neg = replay_sums(c, lay.starts, lay.n_ag, rates, rate_of, lay.rule)
+        self._f, self._sc, self._fs, self._tot, neg = RS.replay_sums(c, res.s, res.entry_bytes, lay.starts, lay.n_ag,
+                                                                  rates, rate_of, lay.rule)
         _check_counters(c, neg, ep_of, lambda row: res.datas[int(ep_row[row])].info.episode_id)
-        self._cost = self._f[:, COST]
+        self._cost = self._f[:, RS.COST]
         """Each agent row's cost: (target tokens x rates) / 1e6 + (draft tokens x rates) / 1e6."""
-        self._sc, self._fs, self._success = sc, fs, success
         self._c = c
         self._s = res.s
         self._eb = res.entry_bytes
@@ -226,41 +226,31 @@ class Metrics:
         return _aggregate(self._core, self.n, self._sums)
 
     @_lazy
-    def _parts(self) -> tuple:
-        """Each replay's summed counters, footprint, summed float columns (cost, wait, wait per
-        miss x misses: :mod:`cachesim.replay_sums`), wall-clock end and steps."""
-        sc = self._sc
-        return sc, sc[:, _K.ENTRIES] * self._eb, self._fs, self._s[:, _END_US], self._s[:, _END_STEP]
-
-    @_lazy
     def _sums(self) -> dict[str, int]:
-        sc, fp, _, _, end_step = self._parts
-        tot = sc.sum(axis=0).tolist()
+        tot = self._tot.tolist()
         sums = {"decisions": tot[_K.DECISIONS], "hits": tot[_K.RIGHT] + tot[_K.WRONG], "right_hits": tot[_K.RIGHT],
                 "wrong_hits": tot[_K.WRONG], "misses": tot[_K.MISS], "llm_calls": tot[_K.CALLS],
                 "input_tokens": tot[_K.IN_TOK_TARGET] + tot[_K.IN_TOK_DRAFT],
                 "output_tokens": tot[_K.OUT_TOK_TARGET] + tot[_K.OUT_TOK_DRAFT], "right_steps": tot[_K.RIGHT_STEPS],
                 "wasted_steps": tot[_K.WRONG_STEPS], "subgoals": tot[_K.SUBGOALS], "cache_entries": tot[_K.ENTRIES],
-                "footprint_bytes": int(fp.sum()), "steps": int(end_step.sum())}
+                "footprint_bytes": tot[RS.FOOTPRINT], "steps": tot[RS.STEPS]}
         for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
             sums[k] = tot[ci]
         return sums
 
     @_lazy
     def _core(self) -> dict[str, Any]:
-        """The episode columns the totals are computed from."""
-        sc, _, floats, end_us, _ = self._parts
-        misses = sc[:, _K.MISS]
-        per_miss = _div(floats[:, 2], misses)
+        """The episode columns the totals are computed from (:mod:`cachesim.replay_sums`)."""
+        fs = self._fs
         return {
-            "success": self._success,
-            "latency_s": end_us / US,
+            "success": fs[:, RS.SUCCESS],
+            "latency_s": fs[:, RS.LATENCY_S],
             "reference_success": self._rows.score,
-            "cost_usd": floats[:, 0],
-            "wait_s": floats[:, 1],
-            "misses": misses,
-            "fallback_wait_s": per_miss * misses,
-            "fallback_latency_s": per_miss,
+            "cost_usd": fs[:, RS.COST],
+            "wait_s": fs[:, RS.WAIT_S],
+            "misses": self._sc[:, _K.MISS],
+            "fallback_wait_s": fs[:, RS.FALLBACK_S],
+            "fallback_latency_s": fs[:, RS.PER_MISS],
         }
 
     @_lazy
@@ -303,7 +293,8 @@ class Metrics:
     def episode(self) -> dict[str, Any]:
         """One row per replay: the sums of the agent columns and the episode's own."""
         n = self.n
-        sc, fp, floats, end_us, end_step = self._parts
+        sc = self._sc
+        end_us, end_step = self._s[:, _END_US], self._s[:, _END_STEP]
         core = self._core
         row = self.ep_row
         col = {
@@ -319,7 +310,7 @@ class Metrics:
             "wasted_steps": sc[:, C.WRONG_STEPS],
             "subgoals": sc[:, C.SUBGOALS],
             "cache_entries": sc[:, C.ENTRIES],
-            "footprint_bytes": fp,
+            "footprint_bytes": sc[:, C.ENTRIES] * self._eb,
         }
         for k, ci in zip(EXTRA_COUNTERS, _EXTRA, strict=True):
             col[k] = sc[:, ci]

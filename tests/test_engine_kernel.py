@@ -389,26 +389,29 @@ def test_replay_sums_compiled_is_its_plain_python_and_the_documented_rule() -> N
     function run as plain Python (no fused multiply-add, no reordering) and those of the rules
     written out here: per agent ``(in x p_in + out x p_out) / 1e6`` for the target plus the same
     for the draft, wait / 1e6, and the wait per miss x misses; per replay the first agent plus the
-    others in order; success by the episode's rule."""
-    from cachesim.engine.layout import C
-    from cachesim.replay_sums import replay_sums
+    others in order, the wait per miss, wall-clock seconds and success by the episode's rule."""
+    from cachesim import replay_sums as RS
+    from cachesim.engine.layout import C, S
 
     rng = np.random.default_rng(7)
     n_agents = rng.integers(0, 11, size=40)
     starts = np.concatenate([[0], np.cumsum(n_agents)[:-1]])
     c = rng.integers(0, 10 ** rng.integers(1, 15), size=(int(n_agents.sum()), len(C)))
     c[rng.random(c.shape[0]) < 0.3, C.MISS] = 0
+    c[:, C.SUBGOALS] = rng.integers(0, 3, size=c.shape[0])
+    s = rng.integers(0, 10 ** 12, size=(40, len(S)))
+    eb = rng.integers(4, 40, size=40)
     rates = rng.random((3, 4)) * 10
     rate_of = rng.integers(0, 3, size=c.shape[0])
     rule = np.stack([rng.integers(0, 2, 40), rng.integers(0, 4, 40), rng.integers(0, 3, 40),
                      rng.integers(0, 3, 40), rng.integers(0, 2, 40)], axis=1)
-    c[:, C.SUBGOALS] = rng.integers(0, 3, size=c.shape[0])
-    got = replay_sums(c, starts, n_agents, rates, rate_of, rule)
-    plain = replay_sums.py_func(c, starts, n_agents, rates, rate_of, rule)
+    args = (c, s, eb, starts, n_agents, rates, rate_of, rule)
+    got = RS.replay_sums(*args)
+    plain = RS.replay_sums.py_func(*args)
     for x, y in zip(got[:4], plain[:4], strict=True):
         assert np.array_equal(x, y)
     assert got[4] == plain[4] == -1
-    f, sc, fs, success, _ = got
+    f, sc, fs, tot, _ = got
     for k, row in enumerate(c.tolist()):
         p = rates[rate_of[k]].tolist()
         cost = (row[C.IN_TOK_TARGET] * p[0] + row[C.OUT_TOK_TARGET] * p[1]) / 1e6 \
@@ -416,14 +419,20 @@ def test_replay_sums_compiled_is_its_plain_python_and_the_documented_rule() -> N
         m = row[C.MISS]
         assert f[k].tolist() == [cost, row[C.WAIT_US] / 1e6, row[C.MISS_WAIT_US] / 1e6 / m * m if m else 0.0]
     for r, (first, n) in enumerate(zip(starts.tolist(), n_agents.tolist(), strict=True)):
-        rows = f[first:first + n].T.tolist()
-        assert fs[r].tolist() == [_first_plus_rest(v) if n else 0.0 for v in rows]
+        sums = [_first_plus_rest(v) if n else 0.0 for v in f[first:first + n].T.tolist()]
+        assert fs[r, :3].tolist() == sums
         assert sc[r].tolist() == c[first:first + n].sum(axis=0).tolist()
+        m = int(sc[r, C.MISS])
+        per_miss = sums[2] / m if m else 0.0
+        assert fs[r, RS.PER_MISS] == per_miss and fs[r, RS.FALLBACK_S] == per_miss * m
+        assert fs[r, RS.LATENCY_S] == s[r, S.END_US] / 1e6
         fraction, total, ref, ref_rows, reaches = rule[r].tolist()
         done, rows_done = int(sc[r, C.SUBGOALS]), int(sc[r, C.ROWS_DONE])
         if fraction:
-            assert success[r] == (done / total if total else 0.0)
+            assert fs[r, RS.SUCCESS] == (done / total if total else 0.0)
         else:
-            assert success[r] == float(bool(reaches) and done >= ref and (ref > 0 or rows_done == ref_rows))
+            assert fs[r, RS.SUCCESS] == float(bool(reaches) and done >= ref and (ref > 0 or rows_done == ref_rows))
+    assert tot[:len(C)].tolist() == c.sum(axis=0).tolist()
+    assert tot[RS.FOOTPRINT] == int((sc[:, C.ENTRIES] * eb).sum()) and tot[RS.STEPS] == int(s[:, S.END_STEP].sum())
     c[3, C.WAIT_US] = -1
-    assert replay_sums(c, starts, n_agents, rates, rate_of, rule)[4] == 3 * len(C) + int(C.WAIT_US)
+    assert RS.replay_sums(*args)[4] == 3 * len(C) + int(C.WAIT_US)

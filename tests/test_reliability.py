@@ -347,7 +347,7 @@ def test_5_delay_parameters_are_bounded(small: Path, delay: str, message: str,
 def test_5_a_wrapped_counter_is_refused_not_reported() -> None:
     import numpy as np
 
-    from cachesim.engine.layout import C
+    from cachesim.engine.layout import C, S
     from cachesim.errors import ConfigError
     from cachesim.metrics import _check_counters
     from cachesim.replay_sums import replay_sums
@@ -357,8 +357,8 @@ def test_5_a_wrapped_counter_is_refused_not_reported() -> None:
     one = np.ones(2, dtype=np.int64)
 
     def check() -> None:
-        negative = replay_sums(c, np.arange(2), one, np.zeros((1, 4)), np.zeros(2, dtype=np.int64),
-                               np.zeros((2, 5), dtype=np.int64))[-1]
+        negative = replay_sums(c, np.zeros((2, len(S)), dtype=np.int64), one, np.arange(2), one, np.zeros((1, 4)),
+                               np.zeros(2, dtype=np.int64), np.zeros((2, 5), dtype=np.int64))[-1]
         _check_counters(c, negative, np.array([0, 1]), ids.__getitem__)
 
     check()
