@@ -85,12 +85,16 @@ class LaneResults:
     entry_bytes: np.ndarray
     ev: list[np.ndarray] | None = None
     pl: list[np.ndarray] | None = None
+    n_agents: np.ndarray = None  # type: ignore[assignment]
+    """Agents of each episode (computed when not given)."""
+    agent_off: list[int] = None  # type: ignore[assignment]
+    """Where each episode's agents start among a lane's counters (the last: their number;
+    computed when not given)."""
 
     def __post_init__(self) -> None:
-        self.n_agents = np.array([d.n_agents for d in self.datas], dtype=np.int64)
-        """Agents of each episode."""
-        self.agent_off = [0, *accumulate(self.n_agents.tolist())]
-        """Where each episode's agents start among a lane's counters (the last: their number)."""
+        if self.n_agents is None:
+            self.n_agents = np.array([d.n_agents for d in self.datas], dtype=np.int64)
+            self.agent_off = [0, *accumulate(self.n_agents.tolist())]
 
     def lane(self, k: int) -> LaneResults:
         """Lane ``k``'s rows (views of these)."""
@@ -100,7 +104,7 @@ class LaneResults:
         rows = slice(k * n, (k + 1) * n)
         return LaneResults(self.datas, 1, self.s[rows], self.c[k * a:(k + 1) * a], self.model[rows], self.models,
                            self.entry_bytes[rows], None if self.ev is None else self.ev[rows],
-                           None if self.pl is None else self.pl[rows])
+                           None if self.pl is None else self.pl[rows], self.n_agents, self.agent_off)
 
     def take_lanes(self, lanes: Sequence[int]) -> LaneResults:
         """The rows of lanes ``lanes``, in that order, as the lanes of a new value."""
@@ -113,7 +117,7 @@ class LaneResults:
 
         return LaneResults(self.datas, len(idx), self.s.reshape(-1, n, L.N_S)[idx].reshape(-1, L.N_S),
                            self.c.reshape(-1, a, L.N_C)[idx].reshape(-1, L.N_C), self.model[rows], self.models,
-                           self.entry_bytes[rows], logs(self.ev), logs(self.pl))
+                           self.entry_bytes[rows], logs(self.ev), logs(self.pl), self.n_agents, self.agent_off)
 
     def job(self, k: int, e: int) -> JobResult:
         """Lane ``k``'s result on episode ``e``."""
@@ -603,8 +607,6 @@ _ERRORS = {
 
 _EV_PL = [L.H.EVENTS, L.H.PLANS]
 _ERR, _N_EV, _N_PL, _E_NEED, _E_OK = int(L.S.ERR), int(L.S.N_EV), int(L.S.N_PL), int(L.E_NEED), int(L.E_OK)
-_HEAD = [_ERR, _N_EV, _N_PL]
-_LOG_ROWS = [_N_EV, _N_PL]
 assert _E_OK == 0  # a replay failed where its error is not zero
 
 
@@ -751,6 +753,7 @@ class _Batch:
         self.n_lanes = n_lanes
         self.n_episodes = n_e = len(plans)
         n_ag = [d.n_agents for d in datas]
+        self.n_agents = np.array(n_ag, dtype=np.int64)
         self.agent_off = a_off = [0, *accumulate(n_ag)]
         n_a = a_off[-1]
         flat = [(e, c) for e, p in enumerate(plans) for c in p.calls]
@@ -843,15 +846,19 @@ class _Batch:
                 S_all[dest_s] = OUT_S
                 C_all[dest_c] = OUT_C
             if ev is not None and pl is not None:
-                for (row, e0, p0), (k_ev, k_pl) in zip(logs, OUT_S[:, _LOG_ROWS].tolist(), strict=True):
-                    ev[row] = OUT_EV[e0:e0 + k_ev]
-                    pl[row] = OUT_PL[p0:p0 + k_pl]
-            if not OUT_S[:, _ERR].any():
+                heads = OUT_S.tolist()
+                for (row, e0, p0), h in zip(logs, heads, strict=True):
+                    ev[row] = OUT_EV[e0:e0 + h[_N_EV]]
+                    pl[row] = OUT_PL[p0:p0 + h[_N_PL]]
+                failed = any(h[_ERR] for h in heads)
+            else:
+                failed = bool(OUT_S[:, _ERR].any())
+                heads = OUT_S.tolist() if failed else []
+            if not failed:
                 continue
-            heads = OUT_S[:, _HEAD].tolist()
             for (e, c), (s0, *_) in zip(calls, off.tolist(), strict=True):
                 lanes = c.g.lanes
-                if any(heads[s0 + i][0] != _E_OK for i in range(len(lanes))):
+                if any(heads[s0 + i][_ERR] != _E_OK for i in range(len(lanes))):
                     again: dict[int, JobResult] = {}
                     c.retry(c.check(OUT_S[s0:s0 + len(lanes)]), again)
                     for lane, r in again.items():
@@ -868,7 +875,8 @@ class _Batch:
             if ev is not None and pl is not None:
                 for d, s_ in self.alias_rows:
                     ev[d], pl[d] = ev[s_], pl[s_]
-        return LaneResults(self.datas, self.n_lanes, S_all, C_all, self.model, self.models, self.entry_bytes, ev, pl)
+        return LaneResults(self.datas, self.n_lanes, S_all, C_all, self.model, self.models, self.entry_bytes, ev, pl,
+                           self.n_agents, self.agent_off)
 
 
 def _prepare(data: EpisodeData, lanes: LaneSet, g: _Group) -> _Call:
