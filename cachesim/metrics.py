@@ -152,6 +152,8 @@ class _Layout(NamedTuple):
     """Each replay's success rule inputs (:data:`cachesim.replay_sums.FRACTION`...)."""
     one_rate: np.ndarray
     """Each agent row's price row when all of them have the same models (zeros)."""
+    ref_success: list[float]
+    """Each replay's trace score, as a list (what the totals sum)."""
     datas: tuple[Any, ...]
     """The episodes (held, so that no other object takes the id of one while this is kept)."""
 
@@ -174,8 +176,8 @@ def _layout(datas: Sequence[Any], n_lanes: int) -> _Layout:
         rows = _Episodes(n_ag, np.tile(eps.ref_dec, n_lanes), *(x[ep_row] for x in eps[2:9]), eps.ids, eps.benchmarks)
         rule = np.stack([rows.fraction, rows.total, rows.ref, rows.rows, rows.reaches], axis=1).astype(np.int64)
         ep_of = np.repeat(np.arange(ep_row.size, dtype=np.int64), n_ag)
-        hit = remember(kept, key, _Layout(eps, rows, ep_row, n_ag, ep_of, starts, rule,
-                                          np.zeros(ep_of.size, dtype=np.int64), tuple(datas)), _LAYOUTS_KEPT)
+        hit = remember(kept, key, _Layout(eps, rows, ep_row, n_ag, ep_of, starts, rule, np.zeros(ep_of.size, dtype=np.int64),
+                                          rows.score.tolist(), tuple(datas)), _LAYOUTS_KEPT)
     return hit
 
 
@@ -195,6 +197,7 @@ class Metrics:
         self.ep_row = ep_row = lay.ep_row
         """Each replay's episode (its index in ``res.datas``)."""
         self._n_ag = lay.n_ag
+        self._ref_success = lay.ref_success
         self.ep_of = ep_of = lay.ep_of
         """Each agent row's replay."""
         c = res.c
@@ -222,8 +225,12 @@ class Metrics:
 
     @_lazy
     def totals(self) -> dict[str, Any]:
-        """Totals over every replay (:func:`aggregate`)."""
-        return _aggregate(self._core, self.n, self._sums)
+        """Totals over every replay (:func:`aggregate`), from the columns of the episodes as
+        lists (one conversion, not one per column)."""
+        cols = self._fs.T.tolist()
+        e = {"success": cols[RS.SUCCESS], "latency_s": cols[RS.LATENCY_S], "cost_usd": cols[RS.COST],
+             "wait_s": cols[RS.WAIT_S], "fallback_wait_s": cols[RS.FALLBACK_S], "reference_success": self._ref_success}
+        return _aggregate(e, self.n, self._sums)
 
     @_lazy
     def _sums(self) -> dict[str, int]:

@@ -29,6 +29,7 @@ from cachesim.delay import DELAYS, delay_config
 from cachesim.engine import EngineConfig, JobResult, Lane, LaneResults, LaneSet, replay_results
 from cachesim.episode_data import EpisodeData
 from cachesim.errors import ConfigError
+from cachesim.llm_models import MODELS
 from cachesim.metrics import Metrics, accuracy_over_steps
 from cachesim.policies import POLICIES, policy_config
 from cachesim.pricing import PriceTable
@@ -276,7 +277,9 @@ def replay(
     ``target_model`` is the planner model queried (default: each episode's recorded planner).
     ``jit=False`` runs the same kernel as plain Python (slower; for debugging).
     """
-    eps = episodes_of(_without_training(episodes, prefill))
+    eps = _values(episodes)
+    if eps is None:
+        eps = episodes_of(_without_training(episodes, prefill))
     s_cfg = strategy_config(strategy)
     warm = None
     if getattr(s_cfg, "uses_policy", False):
@@ -285,4 +288,25 @@ def replay(
     lane = _lane_of(strategy, s_cfg, policy, delay, seed, warm, engine, target_model, record_events)
     expect("prices", prices, (PriceTable, type(None)), "a PriceTable or None")
     expect("jit", jit, (bool, type(None)), "True, False or None")
-    return _replay_many(eps, [lane], prices or PriceTable.default(), jit)[0]
+    return _replay_many(eps, [lane], prices or _default_prices(), jit)[0]
+
+
+def _values(episodes: Any) -> list[Episode] | None:
+    """``episodes`` as a list when it is a list or tuple of Episode values (what a notebook or a
+    benchmark passes again and again: no path to expand, no training trace to leave out), else
+    None."""
+    if isinstance(episodes, list | tuple) and episodes and all(type(e) is Episode for e in episodes):
+        return list(episodes)
+    return None
+
+
+_PRICES: list[Any] = [None, None]
+
+
+def _default_prices() -> PriceTable:
+    """:meth:`PriceTable.default`, built again only when the model presets changed (the table
+    is only read: the result's configuration holds its JSON)."""
+    presets = tuple(MODELS.items())
+    if _PRICES[0] != presets:
+        _PRICES[:] = [presets, PriceTable.default()]
+    return _PRICES[1]
