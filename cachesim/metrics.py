@@ -76,8 +76,7 @@ def _check_counters(c: np.ndarray, negative: int, ep_of: np.ndarray, episode_of:
 
 class _lazy:
     """``functools.cached_property`` without its lock: Python 3.11 takes an RLock at every first
-    read, and the totals of one ``replay()`` call read five of them (a tenth of their time on a
-    folder of five episodes)."""
+    read (about 2.5 us, as long as the totals' own work on a folder of five episodes)."""
 
     def __init__(self, fn: Callable[[Any], Any]) -> None:
         self.fn, self.name, self.__doc__ = fn, fn.__name__, fn.__doc__
@@ -247,7 +246,7 @@ class Metrics:
 
     @_lazy
     def _core(self) -> dict[str, Any]:
-        """The episode columns the totals are computed from (:mod:`cachesim.replay_sums`)."""
+        """The episode columns computed by :mod:`cachesim.replay_sums` (the frames read them)."""
         fs = self._fs
         return {
             "success": fs[:, RS.SUCCESS],
