@@ -76,7 +76,7 @@ def _check_counters(c: np.ndarray, negative: int, ep_of: np.ndarray, episode_of:
 
 class _lazy:
     """``functools.cached_property`` without its lock: Python 3.11 takes an RLock at every first
-    read (about 2.5 us, as long as the totals' own work on a folder of five episodes)."""
+    read (1.3 us against 0.6 us for a first read here; a ``replay()`` call's totals make four)."""
 
     def __init__(self, fn: Callable[[Any], Any]) -> None:
         self.fn, self.name, self.__doc__ = fn, fn.__name__, fn.__doc__
