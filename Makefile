@@ -55,7 +55,7 @@ figures: $(STAMP)
 	$(PY) -m analysis.figures figures/ --fidelity docs/fidelity.md --fidelity-corpus $(PAPER_TRACES)
 
 bench: $(STAMP)
-	@echo "[ingest] start"; $(PY) -m cachesim.trace.bench $(TRACES); echo "[ingest] end"
+	@echo "[ingest] start" && $(PY) -m cachesim.trace.bench $(TRACES) && echo "[ingest] end"
 	$(PY) -m cachesim.bench
 	$(PY) -m cachesim.bench_agents
 	$(PY) -m cachesim.sweep.bench --workdir .bench

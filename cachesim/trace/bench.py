@@ -55,9 +55,14 @@ def _raw(paths: Sequence[Path]) -> int:
 
 
 def _ours(paths: Sequence[Path]) -> int:
+    """Messages decoded: every record of the decision, call and event channels (with format
+    1.3's continuation, those of the continued run, of which the run within the budget is a
+    part)."""
     n = 0
     for ep in read_episodes(paths):
-        n += ep.decisions.height + ep.llm_calls.height + ep.events.height
+        decisions = ep.decisions if ep.continued_decisions is None else ep.continued_decisions
+        calls = ep.llm_calls if ep.continued_calls is None else ep.continued_calls
+        n += decisions.height + calls.height + ep.events.height
     return n
 
 
