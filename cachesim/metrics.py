@@ -173,7 +173,10 @@ def _layout(datas: Sequence[Any], n_lanes: int) -> _Layout:
         starts = np.zeros(ep_row.size, dtype=np.int64)
         np.cumsum(n_ag[:-1], out=starts[1:])
         rows = _Episodes(n_ag, np.tile(eps.ref_dec, n_lanes), *(x[ep_row] for x in eps[2:9]), eps.ids, eps.benchmarks)
-        rule = np.stack([rows.fraction, rows.total, rows.ref, rows.rows, rows.reaches], axis=1).astype(np.int64)
+        rule = np.zeros((ep_row.size, 5), dtype=np.int64)
+        for col, x in ((RS.FRACTION, rows.fraction), (RS.TOTAL, rows.total), (RS.REF, rows.ref), (RS.ROWS, rows.rows),
+                       (RS.REACHES, rows.reaches)):
+            rule[:, col] = x
         ep_of = np.repeat(np.arange(ep_row.size, dtype=np.int64), n_ag)
         hit = remember(kept, key, _Layout(eps, rows, ep_row, n_ag, ep_of, starts, rule, np.zeros(ep_of.size, dtype=np.int64),
                                           rows.score.tolist(), tuple(datas)), _LAYOUTS_KEPT)

@@ -277,9 +277,7 @@ def replay(
     ``target_model`` is the planner model queried (default: each episode's recorded planner).
     ``jit=False`` runs the same kernel as plain Python (slower; for debugging).
     """
-    eps = _values(episodes)
-    if eps is None:
-        eps = episodes_of(_without_training(episodes, prefill))
+    eps = episodes_of(_without_training(episodes, prefill))
     s_cfg = strategy_config(strategy)
     warm = None
     if getattr(s_cfg, "uses_policy", False):
@@ -289,15 +287,6 @@ def replay(
     expect("prices", prices, (PriceTable, type(None)), "a PriceTable or None")
     expect("jit", jit, (bool, type(None)), "True, False or None")
     return _replay_many(eps, [lane], prices or _default_prices(), jit)[0]
-
-
-def _values(episodes: Any) -> list[Episode] | None:
-    """``episodes`` as a list when it is a list or tuple of Episode values (what a notebook or a
-    benchmark passes again and again: no path to expand, no training trace to leave out), else
-    None."""
-    if isinstance(episodes, list | tuple) and episodes and all(type(e) is Episode for e in episodes):
-        return list(episodes)
-    return None
 
 
 _PRICES: list[Any] = [None, None]

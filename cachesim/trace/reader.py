@@ -481,6 +481,8 @@ def episodes_of(x: Episode | str | os.PathLike[str] | Iterable[Episode | str | o
     anything else is a ConfigError naming ``what``."""
     if isinstance(x, Episode):
         return [x]
+    if isinstance(x, list | tuple) and x and all(type(e) is Episode for e in x):
+        return list(x)  # Episode values, the common case: nothing to expand
     if isinstance(x, str | os.PathLike):
         return list(read_episodes(x))
     items = expect_items(what, x, (Episode, *PATH), "Episode values or trace paths")
